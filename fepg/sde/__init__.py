@@ -1,0 +1,31 @@
+"""Controlled jump diffusions, their noise, and batched integrators.
+
+``dx = F(t, x, u) dt + C(t, x) dw + h(t, x, marks) dP`` for K paths at once,
+keeping every Brownian increment and Poisson event (DESIGN.md §1). This layer
+imports no other part of fepg.
+"""
+
+from ._model import Dimensions, JumpDiffusion, PoissonJumps
+from ._noise import BLOCK_PATHS, JumpEvents, Noise
+from ._paths import Paths
+from ._schemes import SCHEMES, SRI2, Euler, JumpAdaptedEuler, Milstein, Scheme
+from ._simulate import NonFiniteError, Step, simulate
+
+__all__ = [
+    "BLOCK_PATHS",
+    "SCHEMES",
+    "SRI2",
+    "Dimensions",
+    "Euler",
+    "JumpAdaptedEuler",
+    "JumpDiffusion",
+    "JumpEvents",
+    "Milstein",
+    "Noise",
+    "NonFiniteError",
+    "Paths",
+    "PoissonJumps",
+    "Scheme",
+    "Step",
+    "simulate",
+]

@@ -1,0 +1,303 @@
+"""Recorded noise: Brownian increments, Poisson counts, jump events, iterated integrals.
+
+Random numbers are drawn in *blocks* of :data:`BLOCK_PATHS` paths. Block ``b``
+of a seed uses its own streams, ``SeedSequence(entropy, spawn_key=(b, kind))``,
+one per kind of noise, and draws path-major. Hence
+
+- results for a seed do not depend on how the paths are split into chunks
+  (chunks are unions of whole blocks, or any rows of them);
+- the first K paths of a larger batch equal a batch of K paths with the same
+  seed (except Rößler's Lévy areas, which ``sdeint.Ikpw`` draws term by term).
+
+A :class:`Noise` can be passed back to :func:`fepg.sde.simulate` to reproduce
+paths exactly (common random numbers).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+BLOCK_PATHS = 1024
+"""Paths per random-number block (the unit of chunk-invariant seeding)."""
+
+_DW, _COUNTS, _TIMES, _MARKS, _BRIDGE, _LEVY = range(6)
+
+SeedLike = int | np.random.Generator | np.random.SeedSequence | None
+
+
+def root_seed(seed: SeedLike) -> np.random.SeedSequence:
+    """Turn a seed, Generator or SeedSequence into the root SeedSequence of a run."""
+    if isinstance(seed, np.random.SeedSequence):
+        return seed
+    if isinstance(seed, np.random.Generator):
+        return np.random.SeedSequence(seed.integers(0, 2**63, size=4).tolist())
+    if seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
+        return np.random.SeedSequence(None if seed is None else int(seed))
+    raise TypeError(
+        f"seed must be None, an int, a numpy Generator or SeedSequence, got {type(seed).__name__}"
+    )
+
+
+def _stream(root: np.random.SeedSequence, block: int, kind: int) -> np.random.Generator:
+    ss = np.random.SeedSequence(root.entropy, spawn_key=(*tuple(root.spawn_key), block, kind))
+    return np.random.Generator(np.random.PCG64(ss))
+
+
+@dataclass(frozen=True)
+class JumpEvents:
+    """Jump events of a batch, one row per event, sorted by (path, step, time).
+
+    Attributes
+    ----------
+    path, step, counter : ndarray of int, shape (E,)
+        Which path, grid step and Poisson counter each event belongs to.
+    time : ndarray, shape (E,)
+        Absolute event time, inside ``[t[step], t[step + 1])``.
+    mark : ndarray, shape (E,)
+        The event's random mark (1.0 when the model has no marks).
+    w_offset : ndarray, shape (E, m)
+        ``W(time) - W(t[step])``: the Brownian path at the event, consistent
+        with the step's recorded increment (a Brownian bridge).
+    """
+
+    path: NDArray[np.int64]
+    step: NDArray[np.int64]
+    counter: NDArray[np.int64]
+    time: NDArray[np.float64]
+    mark: NDArray[np.float64]
+    w_offset: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return self.path.size
+
+    def take(self, index: NDArray[np.int64]) -> JumpEvents:
+        """Rows ``index`` of every field."""
+        return JumpEvents(*(getattr(self, f)[index] for f in _EVENT_FIELDS))
+
+
+_EVENT_FIELDS = ("path", "step", "counter", "time", "mark", "w_offset")
+
+
+@dataclass(frozen=True)
+class Noise:
+    """All random inputs of a batch of paths on a time grid.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N+1,)
+        Time grid the increments belong to.
+    dW : ndarray, shape (K, N, m)
+        Brownian increments ``W(t[k+1]) - W(t[k])``.
+    dN : ndarray of int, shape (K, N, q)
+        Poisson counts per step and counter (q = 0 without jumps).
+    events : JumpEvents or None
+        Jump times, marks and the Brownian path at them (None without jumps).
+    I : ndarray, shape (K, N, m, m), or None
+        Iterated Itô integrals ``I_(i,j)`` per step, for strong order 1 schemes.
+    """
+
+    t: NDArray[np.float64]
+    dW: NDArray[np.float64]
+    dN: NDArray[np.int64]
+    events: JumpEvents | None = None
+    I: NDArray[np.float64] | None = None  # noqa: E741 - the standard name
+
+    @property
+    def n_paths(self) -> int:
+        """Number of paths K."""
+        return self.dW.shape[0]
+
+    def select(self, rows: slice | NDArray[np.int64]) -> Noise:
+        """Noise of a subset of paths (renumbered from 0), e.g. one chunk."""
+        idx = np.arange(self.n_paths)[rows]
+        events = None
+        if self.events is not None:
+            new_index = np.full(self.n_paths, -1)
+            new_index[idx] = np.arange(idx.size)
+            keep = np.flatnonzero(new_index[self.events.path] >= 0)
+            ev = self.events.take(keep)
+            # reorder to the new path order, keeping (step, time) order inside a path
+            new_path = new_index[ev.path]
+            order = np.lexsort((ev.time, ev.step, new_path))
+            events = replace(ev.take(order), path=new_path[order])
+        return Noise(
+            t=self.t,
+            dW=self.dW[idx],
+            dN=self.dN[idx],
+            events=events,
+            I=None if self.I is None else self.I[idx],
+        )
+
+    def coarsen(self, factor: int) -> Noise:
+        """The same Brownian path and jumps on a grid with ``factor`` times fewer steps.
+
+        Increments are summed, jump events keep their times and marks and get
+        their Brownian offsets re-referenced to the coarse steps. Iterated
+        integrals cannot be coarsened exactly from increments alone and are
+        dropped.
+
+        Parameters
+        ----------
+        factor : int
+            Must divide N.
+        """
+        n_steps = self.dW.shape[1]
+        if not isinstance(factor, (int, np.integer)) or factor < 1 or n_steps % factor:
+            raise ValueError(f"factor must be a positive divisor of N={n_steps}, got {factor!r}")
+        k, _, m = self.dW.shape
+        n_coarse = n_steps // factor
+        dw = self.dW.reshape(k, n_coarse, factor, m).sum(axis=2)
+        dn = self.dN.reshape(k, n_coarse, factor, -1).sum(axis=2)
+        events = None
+        if self.events is not None:
+            ev = self.events
+            w = np.concatenate([np.zeros((k, 1, m)), np.cumsum(self.dW, axis=1)], axis=1)
+            coarse_step = ev.step // factor
+            w_offset = w[ev.path, ev.step] + ev.w_offset - w[ev.path, coarse_step * factor]
+            events = replace(ev, step=coarse_step, w_offset=w_offset)
+        return Noise(t=self.t[::factor], dW=dw, dN=dn, events=events, I=None)
+
+
+def draw_noise(
+    root: np.random.SeedSequence,
+    t: NDArray[np.float64],
+    start: int,
+    stop: int,
+    m: int,
+    rates: NDArray[np.float64] | None,
+    mark_sampler=None,
+    levy: bool = False,
+) -> Noise:
+    """Draw the noise of paths ``start .. stop-1`` of the run seeded by ``root``.
+
+    Parameters
+    ----------
+    root : SeedSequence
+        Root of the run (see :func:`root_seed`).
+    t : ndarray, shape (N+1,)
+        Time grid.
+    start, stop : int
+        Path range; paths are numbered globally so that chunks agree.
+    m : int
+        Number of Brownian motions.
+    rates : ndarray, shape (q,), or None
+        Poisson intensities.
+    mark_sampler : callable(rng, size) -> ndarray (size,), optional
+        Draws one mark per event; marks are 1 when omitted.
+    levy : bool
+        Also draw iterated Itô integrals (``sdeint.Ikpw``) for strong order 1 schemes.
+
+    Returns
+    -------
+    Noise
+        With ``dW`` of shape (stop - start, N, m).
+    """
+    parts = []
+    first, last = start // BLOCK_PATHS, (stop - 1) // BLOCK_PATHS
+    for block in range(first, last + 1):
+        lo = block * BLOCK_PATHS
+        hi = min(stop, lo + BLOCK_PATHS)
+        part = _draw_block(root, block, t, hi - lo, m, rates, mark_sampler, levy)
+        skip = max(start - lo, 0)
+        parts.append(part.select(slice(skip, None)) if skip else part)
+    return parts[0] if len(parts) == 1 else concatenate(parts)
+
+
+def _draw_block(root, block, t, n_paths, m, rates, mark_sampler, levy) -> Noise:
+    dt = np.diff(t)
+    n_steps = dt.size
+    dw = _stream(root, block, _DW).standard_normal((n_paths, n_steps, m))
+    dw *= np.sqrt(dt)[None, :, None]
+    q = 0 if rates is None else rates.size
+    if q:
+        lam = dt[:, None] * rates[None, :]
+        dn = _stream(root, block, _COUNTS).poisson(lam, size=(n_paths, n_steps, q))
+        events = _draw_events(root, block, t, dw, dn, mark_sampler)
+    else:
+        dn = np.zeros((n_paths, n_steps, 0), dtype=np.int64)
+        events = None
+    iterated = None
+    if levy:
+        from sdeint import Ikpw
+
+        xi = (dw / np.sqrt(dt)[None, :, None]).reshape(-1, m)
+        _, unit = Ikpw(xi, 1.0, generator=_stream(root, block, _LEVY))
+        iterated = unit.reshape(n_paths, n_steps, m, m) * dt[None, :, None, None]
+    return Noise(t=t, dW=dw, dN=dn.astype(np.int64), events=events, I=iterated)
+
+
+def _draw_events(root, block, t, dw, dn, mark_sampler) -> JumpEvents:
+    m = dw.shape[2]
+    path, step, counter = np.nonzero(dn)
+    reps = dn[path, step, counter]
+    path, step, counter = (np.repeat(a, reps) for a in (path, step, counter))
+    n_events = path.size
+    dt = np.diff(t)
+    frac = _stream(root, block, _TIMES).random(n_events)
+    time = t[step] + frac * dt[step]
+    order = np.lexsort((time, step, path))
+    path, step, counter, time = path[order], step[order], counter[order], time[order]
+    if mark_sampler is None:
+        mark = np.ones(n_events)
+    else:
+        mark = np.asarray(mark_sampler(_stream(root, block, _MARKS), n_events), dtype=float)
+        if mark.shape != (n_events,):
+            raise ValueError(f"marks sampler must return shape ({n_events},), got {mark.shape}")
+    w_offset = _bridge(root, block, t, dw, path, step, time, m)
+    return JumpEvents(path, step, counter, time, mark, w_offset)
+
+
+def _bridge(root, block, t, dw, path, step, time, m) -> NDArray[np.float64]:
+    """W(time) - W(t[step]) for sorted events, conditioned on the step's increment.
+
+    For the R events of one (path, step) the R + 1 sub-intervals get independent
+    Z_j ~ N(0, l_j); ``Z_j - l_j/h (sum Z - dW)`` then has exactly the law of the
+    Brownian increments given their sum dW.
+    """
+    n_events = path.size
+    if n_events == 0:
+        return np.zeros((0, m))
+    new_group = np.ones(n_events, dtype=bool)
+    new_group[1:] = (path[1:] != path[:-1]) | (step[1:] != step[:-1])
+    group = np.cumsum(new_group) - 1
+    starts = np.flatnonzero(new_group)
+    n_groups = starts.size
+    prev = np.empty(n_events)
+    prev[1:] = time[:-1]
+    prev[new_group] = t[step[new_group]]
+    length_event = time - prev
+    ends = np.append(starts[1:], n_events) - 1
+    h = np.diff(t)[step[starts]]
+    length_final = t[step[starts] + 1] - time[ends]
+    z = _stream(root, block, _BRIDGE).standard_normal((n_events + n_groups, m))
+    z_event = z[np.arange(n_events) + group] * np.sqrt(length_event)[:, None]
+    z_final = z[ends + 1 + np.arange(n_groups)] * np.sqrt(length_final)[:, None]
+    total = np.add.reduceat(z_event, starts, axis=0) + z_final
+    correction = (total - dw[path[starts], step[starts]]) / h[:, None]
+    inc = z_event - length_event[:, None] * correction[group]
+    csum = np.cumsum(inc, axis=0)
+    before_group = np.zeros((n_groups, m))
+    before_group[1:] = csum[starts[1:] - 1]
+    return csum - before_group[group]
+
+
+def concatenate(parts: list[Noise]) -> Noise:
+    """Stack the noise of consecutive path ranges into one batch."""
+    offsets = np.cumsum([0] + [p.n_paths for p in parts])
+    events = None
+    if parts[0].events is not None:
+        evs = [p.events for p in parts]
+        fields = {f: np.concatenate([getattr(e, f) for e in evs]) for f in _EVENT_FIELDS}
+        fields["path"] = np.concatenate([e.path + o for e, o in zip(evs, offsets, strict=False)])
+        events = JumpEvents(**fields)
+    has_i = parts[0].I is not None
+    return Noise(
+        t=parts[0].t,
+        dW=np.concatenate([p.dW for p in parts]),
+        dN=np.concatenate([p.dN for p in parts]),
+        events=events,
+        I=np.concatenate([p.I for p in parts]) if has_i else None,
+    )

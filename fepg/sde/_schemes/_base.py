@@ -1,0 +1,131 @@
+"""The scheme contract and the per-chunk inputs a scheme steps with.
+
+A scheme is mostly data (which noise forms it supports, whether it handles
+jumps, its orders) plus one ``step`` method. The contract for implementers:
+
+1. ``check(model)`` refuses, with an actionable message, any model the scheme
+   cannot integrate; :func:`fepg.sde.simulate` calls it before drawing noise.
+2. ``step(inputs, k, t, dt, x, u)`` advances the whole batch ``x`` (K, n) from
+   ``t`` to ``t + dt`` with the recorded noise of step ``k`` and returns a new
+   array; it must not modify ``x`` in place (``x`` may be a stored state).
+3. The control ``u`` is held constant over the step (sample and hold).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._model import JumpDiffusion
+from .._noise import JumpEvents, Noise
+
+
+@dataclass
+class StepInputs:
+    """What a scheme needs for one chunk of paths.
+
+    Attributes
+    ----------
+    model : JumpDiffusion
+    noise : Noise
+        The chunk's noise; ``dW`` has shape (K, N, m).
+    event_rows : list of ndarray or None
+        ``event_rows[k]``: indices into ``noise.events`` of the events in step k,
+        sorted by (path, time).
+    """
+
+    model: JumpDiffusion
+    noise: Noise
+    event_rows: list[NDArray[np.int64]] | None
+
+    @classmethod
+    def build(cls, model: JumpDiffusion, noise: Noise) -> StepInputs:
+        rows = None
+        ev = noise.events
+        if ev is not None and len(ev):
+            order = np.lexsort((ev.time, ev.path, ev.step))
+            bounds = np.searchsorted(ev.step[order], np.arange(noise.dW.shape[1] + 1))
+            rows = [order[bounds[k] : bounds[k + 1]] for k in range(bounds.size - 1)]
+        return cls(model=model, noise=noise, event_rows=rows)
+
+    def events_in_step(self, k: int) -> NDArray[np.int64] | None:
+        """Indices of the events in step k, or None when there are none."""
+        if self.event_rows is None:
+            return None
+        rows = self.event_rows[k]
+        return rows if rows.size else None
+
+
+class Scheme(ABC):
+    """Base class of the batched one-step schemes."""
+
+    name: ClassVar[str]
+    noise_forms: ClassVar[frozenset[str]]
+    supports_jumps: ClassVar[bool]
+    strong_order: ClassVar[float]
+    weak_order: ClassVar[float]
+    needs_iterated_integrals: ClassVar[bool] = False
+
+    @classmethod
+    def check(cls, model: JumpDiffusion) -> None:
+        """Raise ``ValueError`` when this scheme cannot integrate ``model``."""
+        if model.noise not in cls.noise_forms:
+            raise ValueError(
+                f"method {cls.name!r} supports noise forms {sorted(cls.noise_forms)}, "
+                f"but {model.name} declares noise={model.noise!r}"
+            )
+        if model.jumps is not None and not cls.supports_jumps:
+            raise ValueError(
+                f"method {cls.name!r} does not handle Poisson jumps; use 'euler' or "
+                "'jump_adapted_euler' for jump diffusions"
+            )
+
+    @abstractmethod
+    def step(
+        self,
+        inputs: StepInputs,
+        k: int,
+        t: float,
+        dt: float,
+        x: NDArray[np.float64],
+        u: NDArray[np.float64] | None,
+    ) -> NDArray[np.float64]:
+        """Advance the batch ``x`` (K, n) over step ``k``; return the new states."""
+
+
+def event_jumps(
+    model: JumpDiffusion,
+    events: JumpEvents,
+    rows: NDArray[np.int64],
+    t: float,
+    states: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Jump sizes of the events ``rows``, event i evaluated at ``states[i]``.
+
+    Parameters
+    ----------
+    model : JumpDiffusion
+    events : JumpEvents
+    rows : ndarray of int, shape (E,)
+        Indices into ``events``.
+    t : float
+        Time argument passed to the amplitude.
+    states : ndarray, shape (E, n)
+        Pre-jump state of each event's path.
+
+    Returns
+    -------
+    ndarray, shape (E, n)
+    """
+    counters = events.counter[rows]
+    jumps = model.jumps
+    marks = None
+    if jumps.marks is not None:
+        marks = np.full((rows.size, jumps.q), np.nan)
+        marks[np.arange(rows.size), counters] = events.mark[rows]
+    h = jumps.jump_sizes(t, states, marks)
+    return h[np.arange(rows.size), :, counters]

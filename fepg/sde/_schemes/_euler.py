@@ -1,0 +1,33 @@
+"""Euler–Maruyama: x' = x + F dt + C dW + sum of jumps evaluated at x (DESIGN.md §1)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._base import Scheme, StepInputs, event_jumps
+
+
+class Euler(Scheme):
+    """Euler–Maruyama, batched over paths.
+
+    ``x_{k+1} = x_k + F(t_k, x_k, u_k) dt + C(t_k, x_k) dW_k + h(t_k, x_k) dP_k``.
+    Jumps in a step are all evaluated at the state at the start of the step.
+    Strong order 0.5 (1.0 with additive noise and no jumps), weak order 1.
+    """
+
+    name = "euler"
+    noise_forms = frozenset({"general", "diagonal", "additive"})
+    supports_jumps = True
+    strong_order = 0.5
+    weak_order = 1.0
+
+    def step(self, inputs: StepInputs, k, t, dt, x, u):
+        model = inputs.model
+        x_next = x + model.drift_at(t, x, u) * dt
+        x_next += model.apply_diffusion(model.diffusion_at(t, x), inputs.noise.dW[:, k])
+        rows = inputs.events_in_step(k)
+        if rows is not None:
+            events = inputs.noise.events
+            paths = events.path[rows]
+            np.add.at(x_next, paths, event_jumps(model, events, rows, t, x[paths]))
+        return x_next

@@ -1,0 +1,41 @@
+"""Milstein scheme for diagonal noise (strong order 1)."""
+
+from __future__ import annotations
+
+from ._base import Scheme, StepInputs
+
+
+class Milstein(Scheme):
+    r"""Milstein for diagonal noise, batched over paths.
+
+    ``x_{k+1} = x_k + F dt + b dW + ½ b (∂b/∂x) (dW² − dt)`` component-wise, with
+    ``b`` the diagonal of C and ``∂b_i/∂x_i`` from the model's
+    ``diffusion_derivative``. For diagonal noise the Lévy areas do not enter,
+    so the scheme needs only the increments. Strong order 1, weak order 1.
+    """
+
+    name = "milstein"
+    noise_forms = frozenset({"diagonal", "additive"})
+    supports_jumps = False
+    strong_order = 1.0
+    weak_order = 1.0
+
+    @classmethod
+    def check(cls, model) -> None:
+        super().check(model)
+        if model.noise == "diagonal" and model.diffusion_derivative is None:
+            raise ValueError(
+                f"method 'milstein' needs dC_ii/dx_i: give {model.name} a "
+                "diffusion_derivative=(t, x) -> (K, n), or use method='sri2' "
+                "(derivative-free, strong order 1)"
+            )
+
+    def step(self, inputs: StepInputs, k, t, dt, x, u):
+        model = inputs.model
+        dw = inputs.noise.dW[:, k]
+        c = model.diffusion_at(t, x)
+        x_next = x + model.drift_at(t, x, u) * dt
+        x_next += model.apply_diffusion(c, dw)
+        if model.noise == "diagonal":  # additive noise: the correction vanishes
+            x_next += 0.5 * c * model.diffusion_derivative(t, x) * (dw * dw - dt)
+        return x_next
