@@ -262,9 +262,7 @@ class JumpDiffusion:
         return np.einsum("knm,km->kn", c, dw)
 
     # -- validation -------------------------------------------------------------
-    def probe(
-        self, t0: float, x: NDArray[np.float64], u: NDArray[np.float64] | None
-    ) -> Dimensions:
+    def probe(self, t0: float, x: NDArray[np.float64], u: NDArray[np.float64] | None) -> Dimensions:
         """Evaluate every function once on the batch ``x`` and check all shapes.
 
         Parameters

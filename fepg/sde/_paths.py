@@ -53,12 +53,12 @@ class Paths:
         return self.x.shape[0]
 
     @property
-    def dW(self) -> NDArray[np.float64]:  # noqa: N802 - the standard symbol
+    def dW(self) -> NDArray[np.float64]:
         """Brownian increments, shape (K, N, m)."""
         return self._require_noise().dW
 
     @property
-    def dN(self) -> NDArray[np.int64]:  # noqa: N802
+    def dN(self) -> NDArray[np.int64]:
         """Poisson counts, shape (K, N, q)."""
         return self._require_noise().dN
 

@@ -175,16 +175,34 @@ def simulate(
                 root, grid, start, stop, dims.m, rates, marks, scheme_cls.needs_iterated_integrals
             )
         xs, us, totals, bad = _integrate_chunk(
-            model, scheme, grid, _initial_states(x0, start, stop), chunk_noise, dims,
-            policy, save_idx, accumulate, on_nonfinite, start,
+            model,
+            scheme,
+            grid,
+            _initial_states(x0, start, stop),
+            chunk_noise,
+            dims,
+            policy,
+            save_idx,
+            accumulate,
+            on_nonfinite,
+            start,
         )
         parts.append((xs, us, chunk_noise if record_noise else None, totals, bad))
     return _assemble(parts, grid, save_idx, noise, record_noise, method, policy is not None)
 
 
 def _integrate_chunk(
-    model, scheme, grid, x, noise, dims: Dimensions, policy, save_idx, accumulate,
-    on_nonfinite, offset,
+    model,
+    scheme,
+    grid,
+    x,
+    noise,
+    dims: Dimensions,
+    policy,
+    save_idx,
+    accumulate,
+    on_nonfinite,
+    offset,
 ):
     n_steps = grid.size - 1
     k = x.shape[0]
@@ -253,9 +271,7 @@ def _assemble(parts, grid, save_idx, noise, record_noise, method, has_policy) ->
         out_noise = noise if noise is not None else None
         if out_noise is None and record_noise:
             out_noise = concatenate([p[2] for p in parts])
-        totals = {
-            name: np.concatenate([p[3][name] for p in parts]) for name in parts[0][3]
-        }
+        totals = {name: np.concatenate([p[3][name] for p in parts]) for name in parts[0][3]}
         bad = None if parts[0][4] is None else np.concatenate([p[4] for p in parts])
     return Paths(
         t=grid[save_idx],

@@ -68,4 +68,3 @@ class JumpAdaptedEuler(Scheme):
                     y[has] += event_jumps(model, ev, table[has, r], t, y[has])
         x_next[paths] = y
         return x_next
-
