@@ -7,7 +7,9 @@ one per kind of noise, and draws path-major. Hence
 - results for a seed do not depend on how the paths are split into chunks
   (chunks are unions of whole blocks, or any rows of them);
 - the first K paths of a larger batch equal a batch of K paths with the same
-  seed (except Rößler's Lévy areas, which ``sdeint.Ikpw`` draws term by term).
+  seed. ``sdeint.Ikpw`` draws its Lévy-area normals term by term over all its
+  rows, so it is called once per group of :data:`LEVY_PATHS` paths, each group
+  with its own stream.
 
 A :class:`Noise` can be passed back to :func:`fepg.sde.simulate` to reproduce
 paths exactly (common random numbers).
@@ -22,6 +24,9 @@ from numpy.typing import NDArray
 
 BLOCK_PATHS = 1024
 """Paths per random-number block (the unit of chunk-invariant seeding)."""
+
+LEVY_PATHS = 16
+"""Paths per call of ``sdeint.Ikpw``: each group of 16 paths has its own stream."""
 
 _DW, _COUNTS, _TIMES, _MARKS, _BRIDGE, _LEVY = range(6)
 
@@ -41,8 +46,9 @@ def root_seed(seed: SeedLike) -> np.random.SeedSequence:
     )
 
 
-def _stream(root: np.random.SeedSequence, block: int, kind: int) -> np.random.Generator:
-    ss = np.random.SeedSequence(root.entropy, spawn_key=(*tuple(root.spawn_key), block, kind))
+def _stream(root: np.random.SeedSequence, *key: int) -> np.random.Generator:
+    """The generator of one (block, kind[, group]) of a run."""
+    ss = np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, *key))
     return np.random.Generator(np.random.PCG64(ss))
 
 
@@ -209,8 +215,13 @@ def draw_noise(
 def _draw_block(root, block, t, n_paths, m, rates, mark_sampler, levy) -> Noise:
     dt = np.diff(t)
     n_steps = dt.size
-    dw = _stream(root, block, _DW).standard_normal((n_paths, n_steps, m))
+    n_draw = n_paths
+    if levy:  # whole Lévy groups, so that a group's integrals never depend on n_paths
+        n_draw = min(-(-n_paths // LEVY_PATHS) * LEVY_PATHS, BLOCK_PATHS)
+    dw = _stream(root, block, _DW).standard_normal((n_draw, n_steps, m))
     dw *= np.sqrt(dt)[None, :, None]
+    iterated = _iterated_integrals(root, block, dw, dt)[:n_paths] if levy else None
+    dw = dw[:n_paths]
     q = 0 if rates is None else rates.size
     if q:
         lam = dt[:, None] * rates[None, :]
@@ -219,14 +230,26 @@ def _draw_block(root, block, t, n_paths, m, rates, mark_sampler, levy) -> Noise:
     else:
         dn = np.zeros((n_paths, n_steps, 0), dtype=np.int64)
         events = None
-    iterated = None
-    if levy:
-        from sdeint import Ikpw
-
-        xi = (dw / np.sqrt(dt)[None, :, None]).reshape(-1, m)
-        _, unit = Ikpw(xi, 1.0, generator=_stream(root, block, _LEVY))
-        iterated = unit.reshape(n_paths, n_steps, m, m) * dt[None, :, None, None]
     return Noise(t=t, dW=dw, dN=dn.astype(np.int64), events=events, I=iterated)
+
+
+def _iterated_integrals(root, block, dw, dt) -> NDArray[np.float64]:
+    """Iterated Itô integrals I_(i,j) per path and step from ``sdeint.Ikpw``.
+
+    Ikpw is homogeneous in the step: ``I(dW, h) = h I(dW / sqrt(h), 1)`` with the
+    same normals, so one call per group covers a non-uniform grid too.
+    """
+    from sdeint import Ikpw
+
+    n_draw, n_steps, m = dw.shape
+    out = np.empty((n_draw, n_steps, m, m))
+    xi = dw / np.sqrt(dt)[None, :, None]
+    for g in range(0, n_draw, LEVY_PATHS):
+        rng = _stream(root, block, _LEVY, g // LEVY_PATHS)
+        rows = xi[g : g + LEVY_PATHS].reshape(-1, m)
+        _, unit = Ikpw(rows, 1.0, generator=rng)
+        out[g : g + LEVY_PATHS] = unit.reshape(-1, n_steps, m, m)
+    return out * dt[None, :, None, None]
 
 
 def _draw_events(root, block, t, dw, dn, mark_sampler) -> JumpEvents:

@@ -296,8 +296,8 @@ def _check_grid(t: ArrayLike) -> NDArray[np.float64]:
     if np.any(steps <= 0):
         bad = int(np.flatnonzero(steps <= 0)[0])
         raise ValueError(
-            f"t must be strictly increasing; t[{bad}] = {grid[bad]!r} >= t[{bad + 1}] = "
-            f"{grid[bad + 1]!r}"
+            f"t must be strictly increasing; t[{bad}] = {float(grid[bad])!r} >= t[{bad + 1}] = "
+            f"{float(grid[bad + 1])!r}"
         )
     return grid
 

@@ -1,0 +1,333 @@
+"""Speed and memory-per-path benchmark of ``fepg.sde.simulate`` (Euler, 3-d OU).
+
+Model: ``dx = -A x dt + C dw`` with a full, non-symmetric 3x3 ``A`` and a full
+3x3 ``C``, x0 = (1, 1, 1), t in [0, 1] on a uniform grid of N steps.
+
+Compared in one run, at K = 1000 paths x N = 1000 steps:
+
+- fepg ``simulate`` with ``C`` declared ``noise="additive"`` (constant matrix);
+- fepg with ``C`` as a ``noise="general"`` callable ``(t, x) -> (K, 3, 3)``
+  (``np.broadcast_to`` of the constant matrix, so no per-step allocation);
+- both again replaying the recorded noise (``noise=paths.noise``), i.e. the
+  integration loop alone, as sdeint gets its dW for free;
+- ``sdeint.itoEuler`` path by path, fed the same dW, timed on a subset of paths
+  and scaled linearly to K;
+- the floor: ``rng.standard_normal((K, N, 3))`` alone.
+
+Before timing, fepg and sdeint are checked to agree (1e-10) on the same dW.
+
+Run:  python benchmarks/bench_sde.py            (full, ~1-2 min on 2 cores)
+      python benchmarks/bench_sde.py --quick    (smoke run, a few seconds)
+      python benchmarks/bench_sde.py --profile  (also cProfile + per-line timings)
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import datetime
+import io
+import os
+import platform
+import pstats
+import subprocess
+import time
+from collections.abc import Callable
+
+import numpy as np
+import sdeint
+
+import fepg.sde as fs
+from fepg.sde import JumpDiffusion, simulate
+
+# -- the model -------------------------------------------------------------------
+A = np.array(
+    [
+        [1.0, 0.5, -0.3],
+        [-0.2, 0.8, 0.4],
+        [0.3, -0.6, 1.2],
+    ]
+)
+C = np.array(
+    [
+        [0.5, 0.1, 0.0],
+        [0.2, 0.4, -0.1],
+        [-0.1, 0.3, 0.6],
+    ]
+)
+AT = np.ascontiguousarray(A.T)
+X0 = np.ones(3)
+T_END = 1.0
+SEED = 12345
+ENV_VARS = ("OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def drift(t, x):
+    """Batched OU drift -A x for x of shape (K, 3)."""
+    return -(x @ AT)
+
+
+def general_diffusion(t, x):
+    """State-independent C as a general (K, 3, 3) diffusion (a broadcast view)."""
+    return np.broadcast_to(C, (x.shape[0], 3, 3))
+
+
+MODELS = {
+    "additive": JumpDiffusion(drift, C, noise="additive", name="OU additive"),
+    "general": JumpDiffusion(drift, general_diffusion, noise="general", name="OU general"),
+}
+
+
+def sde_f(y, t):
+    """sdeint drift f(y, t), y of shape (3,)."""
+    return -(A @ y)
+
+
+def sde_g(y, t):
+    """sdeint diffusion G(y, t), shape (3, 3)."""
+    return C
+
+
+def grid(n_steps: int) -> np.ndarray:
+    return np.linspace(0.0, T_END, n_steps + 1)
+
+
+def run_fepg(kind: str, k: int, n_steps: int, **kw) -> fs.Paths:
+    return simulate(MODELS[kind], X0, grid(n_steps), k, seed=SEED, method="euler", **kw)
+
+
+def run_sdeint(dw: np.ndarray, t: np.ndarray) -> list[np.ndarray]:
+    """sdeint.itoEuler on each path of dw (P, N, 3); returns the P trajectories."""
+    return [sdeint.itoEuler(sde_f, sde_g, X0, t, dW=dw[i]) for i in range(dw.shape[0])]
+
+
+# -- helpers ---------------------------------------------------------------------
+def best_of(fn: Callable[[], object], repeats: int) -> float:
+    """Best wall time of ``repeats`` calls (after one untimed warm-up call)."""
+    fn()
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def fit_exponent(sizes, times) -> float:
+    """Slope of log(time) against log(size)."""
+    return float(np.polyfit(np.log(sizes), np.log(times), 1)[0])
+
+
+def paths_nbytes(p: fs.Paths) -> dict[str, int]:
+    """Bytes of each array held by a Paths (per-path arrays and shared ones)."""
+    out = {"x": p.x.nbytes, "t": p.t.nbytes, "grid": p.grid.nbytes}
+    if p.u is not None:
+        out["u"] = p.u.nbytes
+    if p.nonfinite_step is not None:
+        out["nonfinite_step"] = p.nonfinite_step.nbytes
+    for name, v in p.totals.items():
+        out[f"totals/{name}"] = v.nbytes
+    if p.noise is not None:
+        out["noise.dW"] = p.noise.dW.nbytes
+        out["noise.dN"] = p.noise.dN.nbytes
+        if p.noise.I is not None:
+            out["noise.I"] = p.noise.I.nbytes
+    return out
+
+
+def machine_report() -> None:
+    print("== environment ==")
+    print(f"date            : {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}")
+    cpu = platform.processor() or "?"
+    try:
+        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
+        for line in lscpu.splitlines():
+            if line.startswith("Model name:"):
+                cpu = line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    print(f"cpu             : {cpu}, os.cpu_count() = {os.cpu_count()}")
+    print(f"python / numpy  : {platform.python_version()} / {np.__version__}")
+    try:
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        print(f"blas            : {blas.get('name')} {blas.get('version')}")
+    except Exception:  # noqa: BLE001 - purely informational
+        pass
+    print(f"sdeint          : {getattr(sdeint, '__version__', '?')}")
+    for var in ENV_VARS:
+        print(f"{var:<16}: {os.environ.get(var, '<not set>')}")
+    print(f"fepg BLOCK_PATHS: {fs.BLOCK_PATHS}")
+    print()
+
+
+# -- sections --------------------------------------------------------------------
+def check_agreement(n_steps: int, n_check: int = 3) -> None:
+    """fepg (both noise forms) and sdeint give the same paths for the same dW."""
+    t = grid(n_steps)
+    pa = run_fepg("additive", n_check, n_steps)
+    pg = run_fepg("general", n_check, n_steps)
+    ref = np.stack(run_sdeint(pa.dW, t))
+    assert np.array_equal(pa.dW, pg.dW), "same seed must give the same dW"
+    err_a = np.abs(pa.x - ref).max()
+    err_g = np.abs(pg.x - ref).max()
+    print("== agreement on the same dW (max |x_fepg - x_sdeint|) ==")
+    print(f"{n_check} paths x {n_steps} steps: additive {err_a:.2e}, general {err_g:.2e}")
+    assert err_a < 1e-10 and err_g < 1e-10, (err_a, err_g)
+    print()
+
+
+def timing_table(k: int, n_steps: int, n_subset: int, repeats: int) -> dict[str, float]:
+    t = grid(n_steps)
+    res: dict[str, float] = {}
+    for kind in ("additive", "general"):
+        res[f"fepg {kind}"] = best_of(lambda kind=kind: run_fepg(kind, k, n_steps), repeats)
+    recorded = run_fepg("additive", k, n_steps).noise
+    for kind in ("additive", "general"):
+        res[f"fepg {kind}, replay dW"] = best_of(
+            lambda kind=kind: simulate(MODELS[kind], X0, t, k, noise=recorded), repeats
+        )
+    dw_subset = recorded.dW[:n_subset]
+    sub = best_of(lambda: run_sdeint(dw_subset, t), max(1, repeats // 2))
+    res["sdeint itoEuler"] = sub * k / n_subset
+    rng = np.random.default_rng(SEED)
+    res["floor: standard_normal"] = best_of(lambda: rng.standard_normal((k, n_steps, 3)), repeats)
+
+    sd, floor = res["sdeint itoEuler"], res["floor: standard_normal"]
+    print(f"== time, K = {k} paths x N = {n_steps} steps (best of {repeats}) ==")
+    print(f"sdeint timed on {n_subset} paths ({sub:.4f} s), scaled x{k / n_subset:g} to K")
+    print(f"{'':<26}{'seconds':>10}{'sdeint/this':>13}{'this/floor':>12}")
+    for name, sec in res.items():
+        print(f"{name:<26}{sec:>10.4f}{sd / sec:>12.1f}x{sec / floor:>11.2f}x")
+    print()
+    print("targets (fepg additive, full simulate incl. drawing noise):")
+    fa = res["fepg additive"]
+    speedup = sd / fa
+    print(
+        f"  >= 50x faster than sdeint : {speedup:6.1f}x  "
+        + ("MET" if speedup >= 50 else f"MISSED by {50 / speedup:.2f}x")
+    )
+    ratio = fa / floor
+    print(
+        f"  <= 1.5x of the floor      : {ratio:6.2f}x  "
+        + ("MET" if ratio <= 1.5 else f"MISSED by {ratio / 1.5:.2f}x")
+    )
+    print()
+    return res
+
+
+def memory_per_path(k: int, n_steps: int) -> None:
+    print(f"== memory of the returned Paths, K = {k}, N = {n_steps} ==")
+    cases = {
+        'save_at="all", record_noise=True': {},
+        'save_at="final", record_noise=False': {"save_at": "final", "record_noise": False},
+    }
+    for label, kw in cases.items():
+        p = run_fepg("additive", k, n_steps, **kw)
+        parts = paths_nbytes(p)
+        shared = parts.get("t", 0) + parts.get("grid", 0)
+        per_path = (sum(parts.values()) - shared) / k
+        detail = ", ".join(f"{n} {b / k:.0f}" for n, b in parts.items() if n not in ("t", "grid"))
+        print(f"{label:<38}: {per_path:9.0f} B/path ({detail}); + {shared} B shared t/grid")
+    print()
+
+
+def scaling(ks, ns, k_fixed: int, n_fixed: int, repeats: int) -> None:
+    rng = np.random.default_rng(SEED)
+    for label, sizes, shape in (
+        (f"K at N = {n_fixed}", ks, lambda s: (s, n_fixed)),
+        (f"N at K = {k_fixed}", ns, lambda s: (k_fixed, s)),
+    ):
+        print(f"== scaling with {label} (best of {repeats}) ==")
+        rows = {"fepg additive": [], "fepg general": [], "floor": []}
+        for s in sizes:
+            kk, nn = shape(s)
+            rows["fepg additive"].append(best_of(lambda: run_fepg("additive", kk, nn), repeats))
+            rows["fepg general"].append(best_of(lambda: run_fepg("general", kk, nn), repeats))
+            rows["floor"].append(best_of(lambda: rng.standard_normal((kk, nn, 3)), repeats))
+        header = "".join(f"{s:>10}" for s in sizes)
+        print(f"{'':<16}{header}  exponent")
+        for name, times in rows.items():
+            cells = "".join(f"{x:>10.4f}" for x in times)
+            print(f"{name:<16}{cells}  {fit_exponent(sizes, times):8.3f}")
+        print()
+
+
+def profile_fepg(k: int, n_steps: int) -> None:
+    """cProfile of one fepg run and per-operation timings of the Euler step."""
+    print(f"== cProfile, fepg additive, K = {k}, N = {n_steps} ==")
+    prof = cProfile.Profile()
+    prof.enable()
+    run_fepg("additive", k, n_steps)
+    prof.disable()
+    buf = io.StringIO()
+    pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(12)
+    print("\n".join(line for line in buf.getvalue().splitlines() if line.strip())[:4000])
+    print()
+
+    from fepg.sde._noise import draw_noise, root_seed
+
+    t = grid(n_steps)
+    dt = np.diff(t)
+    reps = 5
+    root = root_seed(SEED)
+    noise = draw_noise(root, t, 0, k, 3, None)
+    dw = noise.dW
+    scratch = dw.copy()
+    dw_tm = np.ascontiguousarray(dw.transpose(1, 0, 2))
+    x = np.ones((k, 3))
+    xs = np.empty((n_steps + 1, k, 3))
+    cg = np.broadcast_to(C, (k, 3, 3))
+
+    def loop(body):
+        return lambda: [body(j) for j in range(n_steps)]
+
+    ops = {
+        "_noise.draw_noise (whole chunk)": lambda: draw_noise(root, t, 0, k, 3, None),
+        "  of which standard_normal": lambda: np.random.default_rng(0).standard_normal(dw.shape),
+        "  of which dw *= sqrt(dt)": lambda: scratch.__imul__(np.sqrt(dt)[None, :, None]),
+        "per step x N:": None,
+        "drift: -(x @ AT)": loop(lambda j: drift(0.0, x)),
+        "x + F * dt[j]": loop(lambda j: x + x * dt[j]),
+        "apply_diffusion: dW[:, j] @ C.T": loop(lambda j: dw[:, j] @ C.T),
+        "  same, time-major dW[j] @ C.T": loop(lambda j: dw_tm[j] @ C.T),
+        "  same, precomputed CdW[:, j]": loop(lambda j: x + dw[:, j]),
+        "general: einsum knm,km->kn": loop(lambda j: np.einsum("knm,km->kn", cg, dw[:, j])),
+        "general: broadcast_to (callable)": loop(lambda j: general_diffusion(0.0, x)),
+        "isfinite(add.reduce(x))": loop(lambda j: np.isfinite(np.add.reduce(x, axis=None))),
+        "xs[slot] = x_next": loop(lambda j: xs.__setitem__(j + 1, x)),
+        "whole: precompute dW @ C.T (1 call)": lambda: dw.reshape(-1, 3) @ C.T,
+        "whole: transpose dW to time-major": lambda: np.ascontiguousarray(dw.transpose(1, 0, 2)),
+    }
+    print(f"== per-operation timings, K = {k}, N = {n_steps} (best of {reps}) ==")
+    for name, fn in ops.items():
+        if fn is None:
+            print(name)
+            continue
+        print(f"{name:<40}{best_of(fn, reps):>9.4f} s")
+    print()
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="small sizes, few repeats (smoke run)")
+    ap.add_argument("--profile", action="store_true", help="also profile fepg's loop")
+    ap.add_argument("--repeats", type=int, default=None, help="best-of repeats (default 7)")
+    args = ap.parse_args(argv)
+    if args.quick:
+        k, n, n_subset, repeats = 200, 200, 5, args.repeats or 2
+        ks, ns = (100, 200, 400), (100, 200, 400)
+    else:
+        k, n, n_subset, repeats = 1000, 1000, 20, args.repeats or 7
+        ks, ns = (250, 1000, 4000), (250, 1000, 4000)
+
+    machine_report()
+    check_agreement(n)
+    timing_table(k, n, n_subset, repeats)
+    memory_per_path(k, n)
+    scaling(ks, ns, k, n, max(2, repeats // 2))
+    if args.profile:
+        profile_fepg(k, n)
+
+
+if __name__ == "__main__":
+    main()

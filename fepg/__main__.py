@@ -1,0 +1,3 @@
+from fepg.cli import main
+
+raise SystemExit(main())

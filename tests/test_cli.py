@@ -1,0 +1,16 @@
+"""The demo command runs headless and writes its plot and summary."""
+
+import json
+
+from fepg.cli import main
+
+
+def test_demo_writes_plot_and_summary(tmp_path, capsys):
+    code = main(["demo", "--out", str(tmp_path), "--paths", "4000", "--steps", "50", "--seed", "1"])
+    assert code == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert (tmp_path / "demo.png").stat().st_size > 10_000
+    # the demo's own check: the mean is within 4 standard errors of the closed form
+    assert abs(summary["z_score"]) < 4
+    assert summary["n_paths"] == 4000
+    assert "wrote" in capsys.readouterr().out
