@@ -77,7 +77,7 @@ def run_demo(out: Path, n_paths: int, n_steps: int, seed: int) -> dict:
         "standard_error": float(std_err),
         "z_score": float((x_t.mean() - exact_mean) / std_err),
         "strong_error_vs_exact": float(np.mean(np.abs(x_t - exact_paths))),
-        "jumps": int(len(ev)),
+        "jumps": len(ev),
         "expected_jumps": rate * horizon * n_paths,
     }
 

@@ -6,7 +6,7 @@ import pytest
 
 matplotlib.use("Agg")
 
-from fepg.sde import JumpDiffusion, PoissonJumps  # noqa: E402
+from fepg.sde import JumpDiffusion, PoissonJumps
 
 
 @pytest.fixture

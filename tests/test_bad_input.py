@@ -35,7 +35,8 @@ def ok_model(**kw):
             lambda t, x: -x,
             lambda t, x: np.ones((x.shape[0], 3, 1)),
             "general",
-            r"diffusion \(general\) must return an array of shape \(4, 2, 'm'\), got shape \(4, 3, 1\)",
+            r"diffusion \(general\) must return an array of shape \(4, 2, 'm'\), "
+            r"got shape \(4, 3, 1\)",
         ),
         (
             lambda t, x: -x,
