@@ -66,14 +66,12 @@ def test_sri2_refuses_replayed_noise_without_iterated_integrals():
         simulate(model, [1.0], np.linspace(0, 1, 5), noise=paths.noise, method="sri2")
 
 
-def test_sri2_prefix_and_replay():
+def test_sri2_replay_and_iterated_integrals():
     model = JumpDiffusion(
         lambda t, x: -x, lambda t, x: np.stack([0.2 * x, 0.1 * np.sin(x)], axis=2)
     )
     t = np.linspace(0, 1, 21)
     big = simulate(model, [1.0, 0.5], t, 70, seed=9, method="sri2")
-    small = simulate(model, [1.0, 0.5], t, 5, seed=9, method="sri2")
-    np.testing.assert_array_equal(small.x, big.x[:5])
     again = simulate(model, [1.0, 0.5], t, noise=big.noise, method="sri2")
     np.testing.assert_array_equal(again.x, big.x)
     # iterated integrals: I + I^T = dW dW^T - h Id (Itô)

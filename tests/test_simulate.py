@@ -57,12 +57,6 @@ def test_chunking_does_not_change_results(method):
         np.testing.assert_array_equal(whole.dW, part.dW)
 
 
-def test_first_paths_do_not_depend_on_batch_size(merton):
-    small = simulate(merton, [1.0], grid(), 10, seed=8)
-    large = simulate(merton, [1.0], grid(), 500, seed=8)
-    np.testing.assert_array_equal(small.x, large.x[:10])
-
-
 def test_generator_and_int_seeds_are_reproducible(ou_additive):
     a = simulate(ou_additive, np.ones(3), grid(), 20, seed=np.random.default_rng(4))
     b = simulate(ou_additive, np.ones(3), grid(), 20, seed=np.random.default_rng(4))

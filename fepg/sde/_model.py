@@ -204,6 +204,7 @@ class JumpDiffusion:
             if not np.all(np.isfinite(c)):
                 raise ValueError("additive diffusion matrix contains NaN or inf")
             self.constant_diffusion = c
+            self._constant_diffusion_t = np.ascontiguousarray(c.T)  # dw @ C^T, BLAS-friendly
         elif not callable(diffusion):
             raise TypeError(
                 f"diffusion must be callable for noise={noise!r}; only noise='additive' "
@@ -258,7 +259,9 @@ class JumpDiffusion:
         if self.noise == "diagonal":
             return c * dw
         if self.noise == "additive":
-            return dw @ c.T
+            if c is self.constant_diffusion:
+                return dw @ self._constant_diffusion_t
+            return dw @ np.ascontiguousarray(c.T)
         return np.einsum("knm,km->kn", c, dw)
 
     # -- validation -------------------------------------------------------------

@@ -1,15 +1,15 @@
 """Recorded noise: Brownian increments, Poisson counts, jump events, iterated integrals.
 
-Random numbers are drawn in *blocks* of :data:`BLOCK_PATHS` paths. Block ``b``
-of a seed uses its own streams, ``SeedSequence(entropy, spawn_key=(b, kind))``,
-one per kind of noise, and draws path-major. Hence
+Random numbers are drawn in *blocks* of :data:`BLOCK_PATHS` paths (the last
+block of a run holds the remainder). Block ``b`` of a seed uses its own streams,
+``SeedSequence(entropy, spawn_key=(b, kind))``, one per kind of noise, and is
+always drawn whole. Hence results for a seed do not depend on how the paths are
+split into chunks; chunks made of whole blocks draw nothing twice.
 
-- results for a seed do not depend on how the paths are split into chunks
-  (chunks are unions of whole blocks, or any rows of them);
-- the first K paths of a larger batch equal a batch of K paths with the same
-  seed. ``sdeint.Ikpw`` draws its Lévy-area normals term by term over all its
-  rows, so it is called once per group of :data:`LEVY_PATHS` paths, each group
-  with its own stream.
+Increments are drawn *time-major* (step, path, component), so a scheme reads
+the increments of one step from contiguous memory; ``Noise.dW`` is the
+(K, N, m) view of that storage. Batches of different sizes share the same
+streams, but their numbers differ (a block's draw order interleaves its paths).
 
 A :class:`Noise` can be passed back to :func:`fepg.sde.simulate` to reproduce
 paths exactly (common random numbers).
@@ -25,8 +25,6 @@ from numpy.typing import NDArray
 BLOCK_PATHS = 1024
 """Paths per random-number block (the unit of chunk-invariant seeding)."""
 
-LEVY_PATHS = 16
-"""Paths per call of ``sdeint.Ikpw``: each group of 16 paths has its own stream."""
 
 _DW, _COUNTS, _TIMES, _MARKS, _BRIDGE, _LEVY = range(6)
 
@@ -131,10 +129,10 @@ class Noise:
             events = replace(ev.take(order), path=new_path[order])
         return Noise(
             t=self.t,
-            dW=self.dW[idx],
-            dN=self.dN[idx],
+            dW=_take_paths(self.dW, idx),
+            dN=_take_paths(self.dN, idx),
             events=events,
-            I=None if self.I is None else self.I[idx],
+            I=None if self.I is None else _take_paths(self.I, idx),
         )
 
     def coarsen(self, factor: int) -> Noise:
@@ -167,17 +165,25 @@ class Noise:
         return Noise(t=self.t[::factor], dW=dw, dN=dn, events=events, I=None)
 
 
+def _take_paths(a: NDArray, idx: NDArray[np.int64]) -> NDArray:
+    """Rows ``idx`` of a (K, N, ...) array, stored time-major."""
+    if idx.size and np.all(np.diff(idx) == 1):
+        return a[idx[0] : idx[-1] + 1]  # a view
+    return np.swapaxes(np.swapaxes(a, 0, 1)[:, idx], 0, 1)
+
+
 def draw_noise(
     root: np.random.SeedSequence,
     t: NDArray[np.float64],
     start: int,
     stop: int,
+    n_total: int,
     m: int,
     rates: NDArray[np.float64] | None,
     mark_sampler=None,
     levy: bool = False,
 ) -> Noise:
-    """Draw the noise of paths ``start .. stop-1`` of the run seeded by ``root``.
+    """Draw the noise of paths ``start .. stop-1`` of a run of ``n_total`` paths.
 
     Parameters
     ----------
@@ -187,6 +193,8 @@ def draw_noise(
         Time grid.
     start, stop : int
         Path range; paths are numbered globally so that chunks agree.
+    n_total : int
+        Number of paths of the whole run (fixes the size of the last block).
     m : int
         Number of Brownian motions.
     rates : ndarray, shape (q,), or None
@@ -205,51 +213,48 @@ def draw_noise(
     first, last = start // BLOCK_PATHS, (stop - 1) // BLOCK_PATHS
     for block in range(first, last + 1):
         lo = block * BLOCK_PATHS
-        hi = min(stop, lo + BLOCK_PATHS)
-        part = _draw_block(root, block, t, hi - lo, m, rates, mark_sampler, levy)
-        skip = max(start - lo, 0)
-        parts.append(part.select(slice(skip, None)) if skip else part)
+        size = min(n_total - lo, BLOCK_PATHS)
+        part = _draw_block(root, block, t, size, m, rates, mark_sampler, levy)
+        keep = slice(max(start - lo, 0), min(stop - lo, size))
+        parts.append(part if keep == slice(0, size) else part.select(keep))
     return parts[0] if len(parts) == 1 else concatenate(parts)
 
 
 def _draw_block(root, block, t, n_paths, m, rates, mark_sampler, levy) -> Noise:
     dt = np.diff(t)
     n_steps = dt.size
-    n_draw = n_paths
-    if levy:  # whole Lévy groups, so that a group's integrals never depend on n_paths
-        n_draw = min(-(-n_paths // LEVY_PATHS) * LEVY_PATHS, BLOCK_PATHS)
-    dw = _stream(root, block, _DW).standard_normal((n_draw, n_steps, m))
-    dw *= np.sqrt(dt)[None, :, None]
-    iterated = _iterated_integrals(root, block, dw, dt)[:n_paths] if levy else None
-    dw = dw[:n_paths]
+    dw_tm = _stream(root, block, _DW).standard_normal((n_steps, n_paths, m))
+    if np.ptp(dt) <= 1e-12 * dt[0]:  # uniform grid: one scalar, in place
+        dw_tm *= np.sqrt(dt[0])
+    else:
+        dw_tm *= np.sqrt(dt)[:, None, None]
+    dw = dw_tm.transpose(1, 0, 2)
+    iterated = _iterated_integrals(root, block, dw_tm, dt) if levy else None
     q = 0 if rates is None else rates.size
     if q:
-        lam = dt[:, None] * rates[None, :]
-        dn = _stream(root, block, _COUNTS).poisson(lam, size=(n_paths, n_steps, q))
+        lam = dt[:, None, None] * rates[None, None, :]
+        dn_tm = _stream(root, block, _COUNTS).poisson(lam, size=(n_steps, n_paths, q))
+        dn = dn_tm.astype(np.int64).transpose(1, 0, 2)
         events = _draw_events(root, block, t, dw, dn, mark_sampler)
     else:
         dn = np.zeros((n_paths, n_steps, 0), dtype=np.int64)
         events = None
-    return Noise(t=t, dW=dw, dN=dn.astype(np.int64), events=events, I=iterated)
+    return Noise(t=t, dW=dw, dN=dn, events=events, I=iterated)
 
 
-def _iterated_integrals(root, block, dw, dt) -> NDArray[np.float64]:
-    """Iterated Itô integrals I_(i,j) per path and step from ``sdeint.Ikpw``.
+def _iterated_integrals(root, block, dw_tm, dt) -> NDArray[np.float64]:
+    """Iterated Itô integrals I_(i,j), shape (K, N, m, m), from ``sdeint.Ikpw``.
 
     Ikpw is homogeneous in the step: ``I(dW, h) = h I(dW / sqrt(h), 1)`` with the
-    same normals, so one call per group covers a non-uniform grid too.
+    same normals, so one call over all steps and paths covers a non-uniform grid.
     """
     from sdeint import Ikpw
 
-    n_draw, n_steps, m = dw.shape
-    out = np.empty((n_draw, n_steps, m, m))
-    xi = dw / np.sqrt(dt)[None, :, None]
-    for g in range(0, n_draw, LEVY_PATHS):
-        rng = _stream(root, block, _LEVY, g // LEVY_PATHS)
-        rows = xi[g : g + LEVY_PATHS].reshape(-1, m)
-        _, unit = Ikpw(rows, 1.0, generator=rng)
-        out[g : g + LEVY_PATHS] = unit.reshape(-1, n_steps, m, m)
-    return out * dt[None, :, None, None]
+    n_steps, n_paths, m = dw_tm.shape
+    xi = (dw_tm / np.sqrt(dt)[:, None, None]).reshape(-1, m)
+    _, unit = Ikpw(xi, 1.0, generator=_stream(root, block, _LEVY))
+    unit = unit.reshape(n_steps, n_paths, m, m) * dt[:, None, None, None]
+    return unit.transpose(1, 0, 2, 3)
 
 
 def _draw_events(root, block, t, dw, dn, mark_sampler) -> JumpEvents:
@@ -307,6 +312,12 @@ def _bridge(root, block, t, dw, path, step, time, m) -> NDArray[np.float64]:
     return csum - before_group[group]
 
 
+def _stack_paths(arrays: list[NDArray]) -> NDArray:
+    """Concatenate (K_i, N, ...) arrays along paths, keeping time-major storage."""
+    tm = np.concatenate([np.swapaxes(a, 0, 1) for a in arrays], axis=1)
+    return np.swapaxes(tm, 0, 1)
+
+
 def concatenate(parts: list[Noise]) -> Noise:
     """Stack the noise of consecutive path ranges into one batch."""
     offsets = np.cumsum([0] + [p.n_paths for p in parts])
@@ -319,8 +330,8 @@ def concatenate(parts: list[Noise]) -> Noise:
     has_i = parts[0].I is not None
     return Noise(
         t=parts[0].t,
-        dW=np.concatenate([p.dW for p in parts]),
-        dN=np.concatenate([p.dN for p in parts]),
+        dW=_stack_paths([p.dW for p in parts]),
+        dN=_stack_paths([p.dN for p in parts]),
         events=events,
-        I=np.concatenate([p.I for p in parts]) if has_i else None,
+        I=_stack_paths([p.I for p in parts]) if has_i else None,
     )

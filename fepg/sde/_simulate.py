@@ -18,7 +18,19 @@ Policy = Callable[[float, NDArray[np.float64]], ArrayLike]
 
 
 class NonFiniteError(FloatingPointError):
-    """A path produced NaN or inf; ``path``, ``step`` and ``time`` say where."""
+    """A path produced NaN or inf.
+
+    Parameters
+    ----------
+    path : int
+        Index of the first bad path in the batch.
+    step : int
+        Step whose result was non-finite (from ``t[step]`` to ``t[step + 1]``).
+    time : float
+        ``t[step]``.
+    method : str
+        The scheme in use.
+    """
 
     def __init__(self, path: int, step: int, time: float, method: str) -> None:
         self.path, self.step, self.time = path, step, time
@@ -172,7 +184,15 @@ def simulate(
             chunk_noise = noise if whole else noise.select(slice(start, stop))
         else:
             chunk_noise = draw_noise(
-                root, grid, start, stop, dims.m, rates, marks, scheme_cls.needs_iterated_integrals
+                root,
+                grid,
+                start,
+                stop,
+                k_total,
+                dims.m,
+                rates,
+                marks,
+                scheme_cls.needs_iterated_integrals,
             )
         xs, us, totals, bad = _integrate_chunk(
             model,
@@ -224,11 +244,13 @@ def _integrate_chunk(
             u = np.asarray(policy(tj, x), dtype=float)
             if us is not None:
                 us[j] = u
-        x_next = scheme.step(inputs, j, tj, dt[j], x, u)
+        slot = slot_of[j + 1]
+        out = xs[slot] if slot >= 0 else None
+        x_next = scheme.step(inputs, j, tj, dt[j], x, u, out)
         if not np.isfinite(np.add.reduce(x_next, axis=None)):
             _on_nonfinite(x_next, j, tj, bad_step, offset, scheme.name)
         if accumulate:
-            step = Step(j, tj, dt[j], x, x_next, u, noise.dW[:, j], noise.dN[:, j])
+            step = Step(j, tj, dt[j], x, x_next, u, inputs.dw[j], inputs.dn[j])
             for name, fn in accumulate.items():
                 value = np.asarray(fn(step), dtype=float)
                 if j == 0:
@@ -240,9 +262,8 @@ def _integrate_chunk(
                     totals[name] = value.copy()
                 else:
                     totals[name] += value
-        slot = slot_of[j + 1]
-        if slot >= 0:
-            xs[slot] = x_next
+        if out is not None and x_next is not out:
+            out[...] = x_next
         x = x_next
     return xs, us, totals, bad_step
 

@@ -5,9 +5,11 @@ jumps, its orders) plus one ``step`` method. The contract for implementers:
 
 1. ``check(model)`` refuses, with an actionable message, any model the scheme
    cannot integrate; :func:`fepg.sde.simulate` calls it before drawing noise.
-2. ``step(inputs, k, t, dt, x, u)`` advances the whole batch ``x`` (K, n) from
-   ``t`` to ``t + dt`` with the recorded noise of step ``k`` and returns a new
-   array; it must not modify ``x`` in place (``x`` may be a stored state).
+2. ``step(inputs, k, t, dt, x, u, out=None)`` advances the whole batch ``x``
+   (K, n) from ``t`` to ``t + dt`` with the recorded noise of step ``k`` and
+   returns the new states, in ``out`` when the scheme supports writing there
+   (optional: returning a new array is always allowed). It must not modify
+   ``x`` in place (``x`` may be a stored state).
 3. The control ``u`` is held constant over the step (sample and hold).
 """
 
@@ -33,6 +35,12 @@ class StepInputs:
     model : JumpDiffusion
     noise : Noise
         The chunk's noise; ``dW`` has shape (K, N, m).
+    dw : ndarray, shape (N, K, m)
+        The increments, time-major and contiguous: ``dw[k]`` is step k.
+    dn : ndarray of int, shape (N, K, q)
+        Poisson counts, time-major.
+    iterated : ndarray, shape (N, K, m, m), or None
+        Iterated Itô integrals, time-major.
     event_rows : list of ndarray or None
         ``event_rows[k]``: indices into ``noise.events`` of the events in step k,
         sorted by (path, time).
@@ -40,6 +48,9 @@ class StepInputs:
 
     model: JumpDiffusion
     noise: Noise
+    dw: NDArray[np.float64]
+    dn: NDArray[np.int64]
+    iterated: NDArray[np.float64] | None
     event_rows: list[NDArray[np.int64]] | None
 
     @classmethod
@@ -50,7 +61,18 @@ class StepInputs:
             order = np.lexsort((ev.time, ev.path, ev.step))
             bounds = np.searchsorted(ev.step[order], np.arange(noise.dW.shape[1] + 1))
             rows = [order[bounds[k] : bounds[k + 1]] for k in range(bounds.size - 1)]
-        return cls(model=model, noise=noise, event_rows=rows)
+
+        def time_major(a):  # no copy when the noise was drawn here (already time-major)
+            return None if a is None else np.ascontiguousarray(np.swapaxes(a, 0, 1))
+
+        return cls(
+            model=model,
+            noise=noise,
+            dw=time_major(noise.dW),
+            dn=time_major(noise.dN),
+            iterated=time_major(noise.I),
+            event_rows=rows,
+        )
 
     def events_in_step(self, k: int) -> NDArray[np.int64] | None:
         """Indices of the events in step k, or None when there are none."""
@@ -93,6 +115,7 @@ class Scheme(ABC):
         dt: float,
         x: NDArray[np.float64],
         u: NDArray[np.float64] | None,
+        out: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
         """Advance the batch ``x`` (K, n) over step ``k``; return the new states."""
 

@@ -21,10 +21,13 @@ class Euler(Scheme):
     strong_order = 0.5
     weak_order = 1.0
 
-    def step(self, inputs: StepInputs, k, t, dt, x, u):
+    def step(self, inputs: StepInputs, k, t, dt, x, u, out=None):
         model = inputs.model
-        x_next = x + model.drift_at(t, x, u) * dt
-        x_next += model.apply_diffusion(model.diffusion_at(t, x), inputs.noise.dW[:, k])
+        x_next = model.drift_at(t, x, u) * dt
+        x_next += x
+        x_next = np.add(
+            x_next, model.apply_diffusion(model.diffusion_at(t, x), inputs.dw[k]), out=out
+        )
         rows = inputs.events_in_step(k)
         if rows is not None:
             events = inputs.noise.events

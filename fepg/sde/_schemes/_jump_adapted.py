@@ -32,9 +32,9 @@ class JumpAdaptedEuler(Scheme):
     strong_order = 0.5
     weak_order = 1.0
 
-    def step(self, inputs: StepInputs, k, t, dt, x, u):
+    def step(self, inputs: StepInputs, k, t, dt, x, u, out=None):
         model = inputs.model
-        dw = inputs.noise.dW[:, k]
+        dw = inputs.dw[k]
         x_next = x + model.drift_at(t, x, u) * dt
         x_next += model.apply_diffusion(model.diffusion_at(t, x), dw)
         rows = inputs.events_in_step(k)

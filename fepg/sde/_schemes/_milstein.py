@@ -30,9 +30,9 @@ class Milstein(Scheme):
                 "(derivative-free, strong order 1)"
             )
 
-    def step(self, inputs: StepInputs, k, t, dt, x, u):
+    def step(self, inputs: StepInputs, k, t, dt, x, u, out=None):
         model = inputs.model
-        dw = inputs.noise.dW[:, k]
+        dw = inputs.dw[k]
         c = model.diffusion_at(t, x)
         x_next = x + model.drift_at(t, x, u) * dt
         x_next += model.apply_diffusion(c, dw)

@@ -45,10 +45,10 @@ class SRI2(Scheme):
     beta1 = np.array([1.0, 0.0, 0.0])
     beta2 = np.array([0.0, 0.5, -0.5])
 
-    def step(self, inputs: StepInputs, k, t, dt, x, u):
+    def step(self, inputs: StepInputs, k, t, dt, x, u, out=None):
         model = inputs.model
-        dw = inputs.noise.dW[:, k]  # (K, m)
-        iterated = inputs.noise.I[:, k]  # (K, m, m)
+        dw = inputs.dw[k]  # (K, m)
+        iterated = inputs.iterated[k]  # (K, m, m)
         n_stages = self.alpha.size
         sqrt_h = np.sqrt(dt)
         drifts: list[np.ndarray] = []
