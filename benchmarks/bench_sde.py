@@ -113,6 +113,23 @@ def best_of(fn: Callable[[], object], repeats: int) -> float:
     return best
 
 
+def best_of_interleaved(cases: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Best wall time of each case over ``repeats`` round-robin rounds (after a warm-up).
+
+    Interleaving makes slow phases of a shared or throttled machine hit every
+    case alike, so the ratios are steadier than timing one case after another.
+    """
+    for fn in cases.values():
+        fn()
+    best = dict.fromkeys(cases, np.inf)
+    for _ in range(repeats):
+        for name, fn in cases.items():
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return best
+
+
 def fit_exponent(sizes, times) -> float:
     """Slope of log(time) against log(size)."""
     return float(np.polyfit(np.log(sizes), np.log(times), 1)[0])
@@ -178,22 +195,23 @@ def check_agreement(n_steps: int, n_check: int = 3) -> None:
 
 def timing_table(k: int, n_steps: int, n_subset: int, repeats: int) -> dict[str, float]:
     t = grid(n_steps)
-    res: dict[str, float] = {}
-    for kind in ("additive", "general"):
-        res[f"fepg {kind}"] = best_of(lambda kind=kind: run_fepg(kind, k, n_steps), repeats)
     recorded = run_fepg("additive", k, n_steps).noise
-    for kind in ("additive", "general"):
-        res[f"fepg {kind}, replay dW"] = best_of(
-            lambda kind=kind: simulate(MODELS[kind], X0, t, k, noise=recorded), repeats
-        )
     dw_subset = recorded.dW[:n_subset]
-    sub = best_of(lambda: run_sdeint(dw_subset, t), max(1, repeats // 2))
-    res["sdeint itoEuler"] = sub * k / n_subset
     rng = np.random.default_rng(SEED)
-    res["floor: standard_normal"] = best_of(lambda: rng.standard_normal((k, n_steps, 3)), repeats)
+    cases: dict[str, Callable[[], object]] = {
+        "fepg additive": lambda: run_fepg("additive", k, n_steps),
+        "fepg general": lambda: run_fepg("general", k, n_steps),
+        "fepg additive, replay dW": lambda: simulate(MODELS["additive"], X0, t, k, noise=recorded),
+        "fepg general, replay dW": lambda: simulate(MODELS["general"], X0, t, k, noise=recorded),
+        "sdeint itoEuler": lambda: run_sdeint(dw_subset, t),
+        "floor: standard_normal": lambda: rng.standard_normal((k, n_steps, 3)),
+    }
+    res = best_of_interleaved(cases, repeats)
+    sub = res["sdeint itoEuler"]
+    res["sdeint itoEuler"] = sub * k / n_subset
 
     sd, floor = res["sdeint itoEuler"], res["floor: standard_normal"]
-    print(f"== time, K = {k} paths x N = {n_steps} steps (best of {repeats}) ==")
+    print(f"== time, K = {k} paths x N = {n_steps} steps (best of {repeats}, interleaved) ==")
     print(f"sdeint timed on {n_subset} paths ({sub:.4f} s), scaled x{k / n_subset:g} to K")
     print(f"{'':<26}{'seconds':>10}{'sdeint/this':>13}{'this/floor':>12}")
     for name, sec in res.items():
@@ -237,18 +255,27 @@ def scaling(ks, ns, k_fixed: int, n_fixed: int, repeats: int) -> None:
         (f"K at N = {n_fixed}", ks, lambda s: (s, n_fixed)),
         (f"N at K = {k_fixed}", ns, lambda s: (k_fixed, s)),
     ):
-        print(f"== scaling with {label} (best of {repeats}) ==")
+        print(f"== scaling with {label} (best of {repeats}, interleaved) ==")
         rows = {"fepg additive": [], "fepg general": [], "floor": []}
         for s in sizes:
             kk, nn = shape(s)
-            rows["fepg additive"].append(best_of(lambda: run_fepg("additive", kk, nn), repeats))
-            rows["fepg general"].append(best_of(lambda: run_fepg("general", kk, nn), repeats))
-            rows["floor"].append(best_of(lambda: rng.standard_normal((kk, nn, 3)), repeats))
+            best = best_of_interleaved(
+                {
+                    "fepg additive": lambda kk=kk, nn=nn: run_fepg("additive", kk, nn),
+                    "fepg general": lambda kk=kk, nn=nn: run_fepg("general", kk, nn),
+                    "floor": lambda kk=kk, nn=nn: rng.standard_normal((kk, nn, 3)),
+                },
+                repeats,
+            )
+            for name, sec in best.items():
+                rows[name].append(sec)
         header = "".join(f"{s:>10}" for s in sizes)
         print(f"{'':<16}{header}  exponent")
         for name, times in rows.items():
             cells = "".join(f"{x:>10.4f}" for x in times)
             print(f"{name:<16}{cells}  {fit_exponent(sizes, times):8.3f}")
+        ratio = np.array(rows["fepg additive"]) / np.array(rows["floor"])
+        print(f"{'additive/floor':<16}" + "".join(f"{r:>9.2f}x" for r in ratio))
         print()
 
 

@@ -16,6 +16,41 @@ def loglog_slope(h, err) -> float:
     return float(slope)
 
 
+def strong_errors(h, per_path, p=1, offset=0.0, n_groups=20):
+    """Strong errors (E|e|^p + offset)^(1/p) per step size, their log-log slope and its SE.
+
+    Parameters
+    ----------
+    h : array_like, shape (L,)
+        Step sizes.
+    per_path : ndarray, shape (L, K)
+        |x_h − x_ref| of every path at every step size (same paths at all levels).
+    p : {1, 2}
+        Mean absolute (p = 1) or root-mean-square (p = 2) error.
+    offset : float
+        Added to E|e|^p before the root (the known residual variance of a reference).
+    n_groups : int
+        The paths are split into this many groups for a delete-one-group jackknife
+        of the slope: its Monte Carlo standard error.
+
+    Returns
+    -------
+    err : ndarray, shape (L,)
+    slope, slope_se : float
+    """
+    per_path = np.abs(np.asarray(per_path)) ** p
+
+    def fit(rows):
+        err = (per_path[:, rows].mean(axis=1) + offset) ** (1.0 / p)
+        return err, loglog_slope(h, err)
+
+    err, slope = fit(slice(None))
+    groups = np.array_split(np.arange(per_path.shape[1]), n_groups)
+    loo = np.array([fit(np.setdiff1d(np.arange(per_path.shape[1]), g))[1] for g in groups])
+    se = np.sqrt((n_groups - 1) / n_groups * np.sum((loo - loo.mean()) ** 2))
+    return err, slope, float(se)
+
+
 # -- geometric Brownian motion -------------------------------------------------
 def gbm_exact(x0, a, b, T, dW):
     """x_T of dx_i = a_i x_i dt + Σ_j b_ij x_i dW_j from the recorded increments.
@@ -138,3 +173,86 @@ def coarsen_iterated(dW, I, factor):
     before = np.cumsum(dw, axis=2) - dw  # Σ_{a<b} ΔW(a) inside the coarse step
     cross = np.einsum("kcbi,kcbj->kcij", before, dw)
     return I.reshape(k, nc, factor, m, m).sum(axis=2) + cross
+
+
+# -- OU with multiplicative jumps: dx = −a x dt + σ dw + x (Y − 1) dP ------------
+def ou_jumps_exact_given_noise(x0, a, sigma, noise):
+    """E[x_T | recorded noise] and the conditional residual variance, per path.
+
+    Between jumps x is OU, a jump maps x(τ−) to Y x(τ−), so
+    x_T = x0 e^{−aT} P(0) + σ ∫ g(s) dW(s),  g(s) = e^{−a(T−s)} P(s),
+    with P(s) the product of the marks of the jumps after s. Split [0, T] at the
+    grid points and the jump times: on each piece [u, v] P is constant and the
+    Brownian increment is recorded (``dW`` and the events' ``w_offset``). Given
+    these increments the integral over a piece has mean ḡ ΔW (ḡ the average of
+    g over the piece) and an independent Gaussian remainder of variance
+    ∫ (g − ḡ)² ds. So E|scheme − x_T|² = E|scheme − ref|² + E[resid_var] for
+    any scheme that uses only the recorded noise.
+
+    Parameters
+    ----------
+    x0, a, sigma : float
+    noise : Noise
+        With ``dW`` (K, N, 1) and jump ``events`` (marks are the factors Y).
+
+    Returns
+    -------
+    ref, resid_var : ndarray, shape (K,)
+    """
+    t = noise.t
+    T = t[-1] - t[0]
+    dW = noise.dW[:, :, 0]
+    k_paths, n_steps = dW.shape
+    ev = noise.events
+    order = np.lexsort((ev.time, ev.step, ev.path))
+    path, step, time = ev.path[order], ev.step[order], ev.time[order] - t[0]
+    log_y, w_off = np.log(ev.mark[order]), ev.w_offset[order, 0]
+
+    def piece(lo, hi):  # ∫ g/P and ∫ (g/P)² over [lo, hi] (times from t[0])
+        ig = (np.exp(-a * (T - hi)) - np.exp(-a * (T - lo))) / a
+        ig2 = (np.exp(-2 * a * (T - hi)) - np.exp(-2 * a * (T - lo))) / (2 * a)
+        return ig, ig2
+
+    # log P on each step from jumps in *later* steps
+    per_step = np.zeros((k_paths, n_steps))
+    np.add.at(per_step, (path, step), log_y)
+    later = np.cumsum(per_step[:, ::-1], axis=1)[:, ::-1] - per_step
+    # whole steps: treat every step as one piece with P from later steps, then
+    # correct the steps that contain jumps piece by piece
+    lo, hi = t[:-1] - t[0], t[1:] - t[0]
+    ig, ig2 = piece(lo, hi)
+    p_step = np.exp(later)
+    mean_terms = p_step * (ig / (hi - lo)) * dW
+    var_terms = p_step**2 * (ig2 - ig**2 / (hi - lo))
+    has = np.zeros((k_paths, n_steps), dtype=bool)
+    has[path, step] = True
+    mean_terms[has] = 0.0
+    var_terms[has] = 0.0
+    ref = x0 * np.exp(-a * T + later[:, 0] + per_step[:, 0]) + sigma * mean_terms.sum(axis=1)
+    resid = sigma**2 * var_terms.sum(axis=1)
+    # pieces of the steps with jumps: one piece ends at each event, one at the step's end
+    new = np.ones(path.size, dtype=bool)
+    new[1:] = (path[1:] != path[:-1]) | (step[1:] != step[:-1])
+    last = np.append(new[1:], True)
+    starts = np.flatnonzero(new)
+    group = np.cumsum(new) - 1
+    # jumps at or after this event within its step (inclusive suffix sum)
+    incl = np.cumsum(log_y[::-1])[::-1]
+    group_end = np.append(starts[1:], path.size)  # exclusive end index per group
+    after_group = np.append(incl[group_end[:-1]], 0.0) if path.size else incl
+    suffix = incl - after_group[group]
+    lo_e = np.where(new, lo[step], np.append(0.0, time[:-1]))
+    w_prev = np.where(new, 0.0, np.append(0.0, w_off[:-1]))
+    ig, ig2 = piece(lo_e, time)
+    p_e = np.exp(later[path, step] + suffix)
+    ref += np.bincount(path, p_e * sigma * ig / (time - lo_e) * (w_off - w_prev), k_paths)
+    resid += np.bincount(
+        path, sigma**2 * p_e**2 * (ig2 - ig**2 / (time - lo_e)), k_paths
+    )
+    # final piece of each step with jumps: [last event, t_{k+1}]
+    pl, sl, tl, wl = path[last], step[last], time[last], w_off[last]
+    ig, ig2 = piece(tl, hi[sl])
+    p_l = np.exp(later[pl, sl])
+    ref += np.bincount(pl, p_l * sigma * ig / (hi[sl] - tl) * (dW[pl, sl] - wl), k_paths)
+    resid += np.bincount(pl, sigma**2 * p_l**2 * (ig2 - ig**2 / (hi[sl] - tl)), k_paths)
+    return ref, resid
