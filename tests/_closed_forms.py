@@ -24,7 +24,7 @@ def strong_errors(h, per_path, p=1, offset=0.0, n_groups=20):
     h : array_like, shape (L,)
         Step sizes.
     per_path : ndarray, shape (L, K)
-        |x_h − x_ref| of every path at every step size (same paths at all levels).
+        x_h − x_ref of every path at every step size (same paths at all levels).
     p : {1, 2}
         Mean absolute (p = 1) or root-mean-square (p = 2) error.
     offset : float
@@ -150,7 +150,7 @@ def merton_mean(x0, a, lam, T, mu, delta):
 
 
 # -- iterated Itô integrals on a coarser grid ---------------------------------
-def coarsen_iterated(dW, I, factor):
+def coarsen_iterated(dW, iterated, factor):
     """Iterated Itô integrals I_(i,j) = ∫∫ dW_i dW_j (i inner) over coarse steps.
 
     Over a coarse step made of fine steps b = 1..f,
@@ -160,7 +160,8 @@ def coarsen_iterated(dW, I, factor):
     Parameters
     ----------
     dW : ndarray, shape (K, N, m)
-    I : ndarray, shape (K, N, m, m)
+    iterated : ndarray, shape (K, N, m, m)
+        The fine I_(i,j).
     factor : int, divides N
 
     Returns
@@ -172,7 +173,7 @@ def coarsen_iterated(dW, I, factor):
     dw = dW.reshape(k, nc, factor, m)
     before = np.cumsum(dw, axis=2) - dw  # Σ_{a<b} ΔW(a) inside the coarse step
     cross = np.einsum("kcbi,kcbj->kcij", before, dw)
-    return I.reshape(k, nc, factor, m, m).sum(axis=2) + cross
+    return iterated.reshape(k, nc, factor, m, m).sum(axis=2) + cross
 
 
 # -- OU with multiplicative jumps: dx = −a x dt + σ dw + x (Y − 1) dP ------------
@@ -230,29 +231,33 @@ def ou_jumps_exact_given_noise(x0, a, sigma, noise):
     var_terms[has] = 0.0
     ref = x0 * np.exp(-a * T + later[:, 0] + per_step[:, 0]) + sigma * mean_terms.sum(axis=1)
     resid = sigma**2 * var_terms.sum(axis=1)
+    if len(ev) == 0:
+        return ref, resid
     # pieces of the steps with jumps: one piece ends at each event, one at the step's end
     new = np.ones(path.size, dtype=bool)
     new[1:] = (path[1:] != path[:-1]) | (step[1:] != step[:-1])
     last = np.append(new[1:], True)
-    starts = np.flatnonzero(new)
-    group = np.cumsum(new) - 1
-    # jumps at or after this event within its step (inclusive suffix sum)
+    # Σ log Y over the events at or after this one in the same step
     incl = np.cumsum(log_y[::-1])[::-1]
-    group_end = np.append(starts[1:], path.size)  # exclusive end index per group
-    after_group = np.append(incl[group_end[:-1]], 0.0) if path.size else incl
-    suffix = incl - after_group[group]
+    after_step = np.append(incl[1:], 0.0)[last]  # Σ log Y after each step's last event
+    suffix = incl - np.repeat(after_step, np.diff(np.append(np.flatnonzero(new), path.size)))
     lo_e = np.where(new, lo[step], np.append(0.0, time[:-1]))
     w_prev = np.where(new, 0.0, np.append(0.0, w_off[:-1]))
-    ig, ig2 = piece(lo_e, time)
-    p_e = np.exp(later[path, step] + suffix)
-    ref += np.bincount(path, p_e * sigma * ig / (time - lo_e) * (w_off - w_prev), k_paths)
-    resid += np.bincount(
-        path, sigma**2 * p_e**2 * (ig2 - ig**2 / (time - lo_e)), k_paths
+    pieces = (
+        (path, lo_e, time, w_off - w_prev, np.exp(later[path, step] + suffix)),
+        # the final piece [last event, t_{k+1}] of each step with jumps
+        (
+            path[last],
+            time[last],
+            hi[step[last]],
+            dW[path[last], step[last]] - w_off[last],
+            np.exp(later[path[last], step[last]]),
+        ),
     )
-    # final piece of each step with jumps: [last event, t_{k+1}]
-    pl, sl, tl, wl = path[last], step[last], time[last], w_off[last]
-    ig, ig2 = piece(tl, hi[sl])
-    p_l = np.exp(later[pl, sl])
-    ref += np.bincount(pl, p_l * sigma * ig / (hi[sl] - tl) * (dW[pl, sl] - wl), k_paths)
-    resid += np.bincount(pl, sigma**2 * p_l**2 * (ig2 - ig**2 / (hi[sl] - tl)), k_paths)
+    for rows, u, v, dw_piece, p in pieces:
+        ig, ig2 = piece(u, v)
+        length = v - u
+        safe = np.where(length > 0, length, 1.0)  # an empty piece has ig = ig2 = ΔW = 0
+        ref += np.bincount(rows, sigma * p * ig / safe * dw_piece, k_paths)
+        resid += np.bincount(rows, sigma**2 * p**2 * np.maximum(ig2 - ig**2 / safe, 0.0), k_paths)
     return ref, resid

@@ -140,8 +140,10 @@ class Noise:
 
         Increments are summed, jump events keep their times and marks and get
         their Brownian offsets re-referenced to the coarse steps. Iterated
-        integrals cannot be coarsened exactly from increments alone and are
-        dropped.
+        integrals, when recorded, are combined exactly: over a coarse step made
+        of fine steps b, ``I_(i,j) = sum_b I_(i,j)(b) + sum_b (W_i(b) - W_i(start)) dW_j(b)``
+        with ``W_i(b)`` at the start of fine step b (split the double integral at
+        the fine grid points).
 
         Parameters
         ----------
@@ -162,7 +164,13 @@ class Noise:
             coarse_step = ev.step // factor
             w_offset = w[ev.path, ev.step] + ev.w_offset - w[ev.path, coarse_step * factor]
             events = replace(ev, step=coarse_step, w_offset=w_offset)
-        return Noise(t=self.t[::factor], dW=dw, dN=dn, events=events, I=None)
+        iterated = None
+        if self.I is not None:
+            fine = self.dW.reshape(k, n_coarse, factor, m)
+            w_before = np.cumsum(fine, axis=2) - fine  # W(b) - W(start of coarse step)
+            iterated = self.I.reshape(k, n_coarse, factor, m, m).sum(axis=2)
+            iterated += np.einsum("kcbi,kcbj->kcij", w_before, fine)
+        return Noise(t=self.t[::factor], dW=dw, dN=dn, events=events, I=iterated)
 
 
 def _take_paths(a: NDArray, idx: NDArray[np.int64]) -> NDArray:

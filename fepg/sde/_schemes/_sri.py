@@ -27,6 +27,15 @@ class SRI2(Scheme):
 
     (``B^{(0)} = 0`` for SRI2, so it is left out.) The control is held at
     ``u_k`` over the step.
+
+    Notes
+    -----
+    Order 1 holds with respect to the recorded iterated integrals. Those drawn
+    by :func:`~fepg.sde.simulate` come from ``sdeint.Ikpw`` (Kloeden–Platen–Wright
+    series, 5 terms), whose Lévy areas are approximate: for non-commutative noise
+    the error against the true solution has a small order-0.5 component from the
+    truncation. For commutative noise (diagonal, additive, scalar) the Lévy
+    areas cancel and the order is 1 outright.
     """
 
     name = "sri2"
