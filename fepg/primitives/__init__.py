@@ -1,7 +1,22 @@
-"""Dynamic movement primitives as controlled SDEs (DESIGN.md §5).
+"""Dynamic movement primitives as controlled SDEs, linear in their parameters (DESIGN.md §5).
 
-Not implemented yet: this subpackage is reserved for the point and limit-cycle
-attractors of the primitives issue. It exports nothing.
+A primitive *is* a :class:`fepg.sde.JumpDiffusion`: ``simulate(primitive, primitive.reset(), t, K)``
+rolls it out, and ``F``, ``G`` and ``noise_matrix`` expose the linear structure
+``ds = F(s) dt + G(s)(θ dt + L dW)`` to the gradient estimators.
 """
 
-__all__: list[str] = []
+from ._base import MovementPrimitive
+from ._basis import gaussian_basis, gaussian_features, von_mises_basis, von_mises_features
+from ._limit_cycle import LimitCycle
+from ._point import ALPHA_ONE_PERCENT, PointAttractor
+
+__all__ = [
+    "ALPHA_ONE_PERCENT",
+    "LimitCycle",
+    "MovementPrimitive",
+    "PointAttractor",
+    "gaussian_basis",
+    "gaussian_features",
+    "von_mises_basis",
+    "von_mises_features",
+]

@@ -1,0 +1,355 @@
+"""Shared machinery of movement primitives: the transformation system as a controlled SDE.
+
+For D degrees of freedom sharing one canonical system with c states, the state is
+
+    s = (canonical (c), z_1 .. z_D, y_1 .. y_D),   n = c + 2 D,
+
+and every primitive is the controlled SDE, linear in θ (DESIGN.md §5),
+
+    ds = F(s) dt + G(s) (θ dt + L dW),     τ ż_d = α_z (β_z (g_d − y_d) − z_d) + f_d,
+                                            τ ẏ_d = z_d,
+    f_d = a_d Φ(s)ᵀ θ_d,
+
+with Φ the normalised basis features of the canonical state, a_d a per-DOF
+forcing scale and L L^T = Σ the covariance (per unit time) of the parameter-space
+exploration ε: ``θ + ε`` enters through the same channel as θ, so the Girsanov
+score of the gradient estimators exists.
+"""
+
+from __future__ import annotations
+
+import warnings
+from abc import abstractmethod
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fepg.sde import JumpDiffusion, Paths, simulate
+
+
+def _positive(value: float, name: str) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+class MovementPrimitive(JumpDiffusion):
+    """Base of :class:`PointAttractor` and :class:`LimitCycle`.
+
+    Subclasses define the canonical system (``n_canonical`` states, its drift and
+    initial state), the features Φ and the forcing scale ``a``.
+    """
+
+    n_canonical: ClassVar[int]
+
+    def __init__(
+        self,
+        n_dofs: int,
+        n_basis: int,
+        tau: float,
+        goal: ArrayLike,
+        start: ArrayLike,
+        alpha_z: float,
+        beta_z: float | None,
+        exploration: float | ArrayLike | None,
+    ) -> None:
+        if isinstance(n_dofs, bool) or not isinstance(n_dofs, (int, np.integer)) or n_dofs < 1:
+            raise ValueError(f"n_dofs must be an int >= 1, got {n_dofs!r}")
+        self.n_dofs = int(n_dofs)
+        self.n_basis = int(n_basis)
+        self._tau = _positive(tau, "tau")
+        self.alpha_z = _positive(alpha_z, "alpha_z")
+        self.beta_z = self.alpha_z / 4.0 if beta_z is None else _positive(beta_z, "beta_z")
+        self._goal = self._dof_vector(goal, "goal")
+        self._start = self._dof_vector(start, "start")
+        self._theta = np.zeros((self.n_dofs, self.n_basis))
+        self.start_velocity = np.zeros(self.n_dofs)  # ẏ₀ used by reset(); fit sets it
+        c, d = self.n_canonical, self.n_dofs
+        self.z_index = slice(c, c + d)
+        self.y_index = slice(c + d, c + 2 * d)
+        super().__init__(
+            self._drift, np.zeros((self.n_state, 1)), noise="additive", name=type(self).__name__
+        )
+        self.exploration = exploration
+
+    # -- sizes and parameters ----------------------------------------------------
+    @property
+    def n_state(self) -> int:
+        """State dimension n = n_canonical + 2 D."""
+        return self.n_canonical + 2 * self.n_dofs
+
+    @property
+    def n_params(self) -> int:
+        """Number of parameters P = D · n_basis."""
+        return self.n_dofs * self.n_basis
+
+    def get_params(self) -> NDArray[np.float64]:
+        """θ as a flat vector, shape (P,), DOF-major (θ_1, then θ_2, ...)."""
+        return self._theta.ravel().copy()
+
+    def set_params(self, theta: ArrayLike) -> None:
+        """Set θ from a flat vector of shape (P,) (or an array of shape (D, n_basis))."""
+        arr = np.asarray(theta, dtype=float)
+        if arr.size != self.n_params or arr.ndim not in (1, 2):
+            raise ValueError(
+                f"theta must have {self.n_params} entries (n_dofs={self.n_dofs} x "
+                f"n_basis={self.n_basis}), got shape {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ValueError("theta contains NaN or inf")
+        self._theta = arr.reshape(self.n_dofs, self.n_basis).copy()
+
+    theta = property(get_params, set_params, doc="θ, flat, shape (P,).")
+
+    # -- runtime settings ----------------------------------------------------------
+    def _dof_vector(self, value: ArrayLike, name: str) -> NDArray[np.float64]:
+        arr = (
+            np.broadcast_to(np.asarray(value, dtype=float), (self.n_dofs,))
+            if np.ndim(value) == 0
+            else np.asarray(value, dtype=float)
+        )
+        if arr.shape != (self.n_dofs,):
+            raise ValueError(
+                f"{name} must be a scalar or have shape ({self.n_dofs},) (one per DOF), "
+                f"got shape {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} contains NaN or inf")
+        return arr.copy()
+
+    @property
+    def goal(self) -> NDArray[np.float64]:
+        """Goal (point attractor) or anchor (limit cycle) g, shape (D,)."""
+        return self._goal.copy()
+
+    @goal.setter
+    def goal(self, value: ArrayLike) -> None:
+        self._goal = self._dof_vector(value, "goal")
+        self._check_scale()
+
+    @property
+    def start(self) -> NDArray[np.float64]:
+        """Start position y₀, shape (D,)."""
+        return self._start.copy()
+
+    @start.setter
+    def start(self, value: ArrayLike) -> None:
+        self._start = self._dof_vector(value, "start")
+        self._check_scale()
+
+    @property
+    def tau(self) -> float:
+        """Time constant τ > 0 (temporal scaling: the movement takes time ∝ τ)."""
+        return self._tau
+
+    @tau.setter
+    def tau(self, value: float) -> None:
+        self._tau = _positive(value, "tau")
+
+    @property
+    def exploration(self) -> NDArray[np.float64] | None:
+        """Covariance Σ (P, P) per unit time of the parameter noise ε, or None."""
+        return None if self._chol is None else self._chol @ self._chol.T
+
+    @exploration.setter
+    def exploration(self, value: float | ArrayLike | None) -> None:
+        p = self.n_params
+        if value is None or (np.ndim(value) == 0 and float(value) == 0.0):
+            self._chol = None
+        elif np.ndim(value) == 0:
+            self._chol = np.eye(p) * _positive(value, "exploration")
+        else:
+            cov = np.asarray(value, dtype=float)
+            if cov.shape != (p, p):
+                raise ValueError(
+                    f"exploration must be a std (scalar) or a covariance of shape ({p}, {p}), "
+                    f"got shape {cov.shape}"
+                )
+            if not np.allclose(cov, cov.T) or np.linalg.eigvalsh(cov).min() < -1e-12:
+                raise ValueError("exploration covariance must be symmetric positive semi-definite")
+            lam, vec = np.linalg.eigh(cov)
+            self._chol = vec * np.sqrt(np.clip(lam, 0.0, None))
+        if self._chol is None:  # deterministic: one dummy Brownian motion, zero coefficient
+            self.noise, self.diffusion = "additive", np.zeros((self.n_state, 1))
+            self.constant_diffusion = self.diffusion
+            self._constant_diffusion_t = np.ascontiguousarray(self.diffusion.T)
+        else:
+            self.noise, self.diffusion, self.constant_diffusion = "general", self._diffusion, None
+
+    # -- subclass interface ---------------------------------------------------------
+    @abstractmethod
+    def canonical_drift(self, xc: NDArray[np.float64]) -> NDArray[np.float64]:
+        """d(canonical)/dt, shape (K, c), for canonical states xc of shape (K, c)."""
+
+    @abstractmethod
+    def features(self, xc: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Φ of the canonical states, shape (K, n_basis)."""
+
+    @abstractmethod
+    def forcing_scale(self) -> NDArray[np.float64]:
+        """Per-DOF scale a of the forcing term, shape (D,)."""
+
+    @abstractmethod
+    def canonical_initial_state(self) -> NDArray[np.float64]:
+        """Initial canonical state, shape (c,)."""
+
+    def _check_scale(self) -> None:
+        zero = np.flatnonzero(self.forcing_scale() == 0)
+        if zero.size:
+            warnings.warn(
+                f"{self.name}: the forcing scale of DOF(s) {zero.tolist()} is 0, so θ has no "
+                "effect there (with scaling='goal' this happens when goal == start); "
+                "use scaling='none' or a fixed amplitude to shape a movement that returns to "
+                "its start",
+                stacklevel=3,
+            )
+
+    # -- the SDE --------------------------------------------------------------------
+    def F(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Passive drift (θ = 0), shape (K, n), for states x of shape (K, n)."""
+        c = self.n_canonical
+        out = np.empty_like(x)
+        out[:, :c] = self.canonical_drift(x[:, :c])
+        z, y = x[:, self.z_index], x[:, self.y_index]
+        out[:, self.z_index] = self.alpha_z * (self.beta_z * (self._goal - y) - z) / self._tau
+        out[:, self.y_index] = z / self._tau
+        return out
+
+    def G(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """∂drift/∂θ, shape (K, n, P): row z_d holds a_d Φ / τ in the columns of θ_d."""
+        k = x.shape[0]
+        phi = self.features(x[:, : self.n_canonical]) / self._tau
+        out = np.zeros((k, self.n_state, self.n_dofs, self.n_basis))
+        scale = self.forcing_scale()
+        for d in range(self.n_dofs):  # D is small (a few DOFs); paths stay batched
+            out[:, self.n_canonical + d, d, :] = scale[d] * phi
+        return out.reshape(k, self.n_state, self.n_params)
+
+    def noise_matrix(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """C = G L, shape (K, n, P) (zeros, shape (n, 1), without exploration)."""
+        if self._chol is None:
+            return np.zeros((self.n_state, 1))
+        return self.G(x) @ self._chol
+
+    def forcing(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """f_d = a_d Φᵀ θ_d, shape (K, D)."""
+        phi = self.features(x[:, : self.n_canonical])
+        return (phi @ self._theta.T) * self.forcing_scale()
+
+    def _drift(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = self.F(x)
+        out[:, self.z_index] += self.forcing(x) / self._tau
+        return out
+
+    def _diffusion(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        return self.noise_matrix(x)
+
+    # -- convenience ----------------------------------------------------------------
+    def reset(self, y0: ArrayLike | None = None, dy0: ArrayLike | None = None) -> NDArray:
+        """Initial state s₀, shape (n,); ``y0`` (if given) becomes the new start.
+
+        Parameters
+        ----------
+        y0 : array_like, shape (D,), optional
+            Start position (also used by the (g − y₀) forcing scaling).
+        dy0 : array_like, shape (D,), optional
+            Start velocity (z₀ = τ ẏ₀); default ``start_velocity`` (zero unless a
+            demonstration was fitted).
+        """
+        if y0 is not None:
+            self.start = y0
+        x0 = np.empty(self.n_state)
+        x0[: self.n_canonical] = self.canonical_initial_state()
+        v0 = self.start_velocity if dy0 is None else self._dof_vector(dy0, "dy0")
+        x0[self.z_index] = self._tau * v0
+        x0[self.y_index] = self._start
+        return x0
+
+    def rollout(
+        self,
+        t: ArrayLike,
+        n_paths: int = 1,
+        *,
+        seed: int | np.random.Generator | None = None,
+        method: str = "euler",
+        **kwargs,
+    ) -> Paths:
+        """``simulate(self, self.reset(), t, n_paths, ...)``: K rollouts from the start.
+
+        Parameters
+        ----------
+        t : array_like, shape (N+1,)
+            Time grid.
+        n_paths : int
+            Number of rollouts K.
+        seed : int or Generator, optional
+            Exploration noise (irrelevant without exploration).
+        method : str
+            Integration scheme of :func:`fepg.sde.simulate`.
+        **kwargs
+            Passed on to :func:`fepg.sde.simulate`.
+        """
+        return simulate(self, self.reset(), t, n_paths, seed=seed, method=method, **kwargs)
+
+    def positions(self, paths: Paths) -> NDArray[np.float64]:
+        """y of every path, shape (K, S, D)."""
+        return paths.x[:, :, self.y_index]
+
+    def velocities(self, paths: Paths) -> NDArray[np.float64]:
+        """ẏ = z / τ of every path, shape (K, S, D)."""
+        return paths.x[:, :, self.z_index] / self._tau
+
+    # -- imitation --------------------------------------------------------------------
+    def _fit_forcing(
+        self,
+        canonical: NDArray[np.float64],
+        y: NDArray[np.float64],
+        yd: NDArray[np.float64],
+        ydd: NDArray[np.float64],
+        regularization: float,
+    ) -> None:
+        """Ridge regression of θ on the forcing target f = τ²ÿ − α_z(β_z(g − y) − τẏ)."""
+        self.start_velocity = yd[0].copy()
+        tau = self._tau
+        target = tau**2 * ydd - self.alpha_z * (self.beta_z * (self._goal - y) - tau * yd)
+        phi = self.features(canonical)  # (T, B)
+        scale = self.forcing_scale()
+        if np.any(scale == 0):
+            raise ValueError(
+                f"cannot fit: the forcing scale is 0 for DOF(s) {np.flatnonzero(scale == 0)} "
+                "(goal == start with scaling='goal'); use scaling='none' or an amplitude"
+            )
+        gram = phi.T @ phi
+        lam = regularization * max(np.trace(gram) / self.n_basis, np.finfo(float).tiny)
+        theta = np.linalg.solve(gram + lam * np.eye(self.n_basis), phi.T @ target) / scale
+        self._theta = theta.T.copy()
+
+
+def demonstration(
+    t: ArrayLike, y: ArrayLike, yd: ArrayLike | None, ydd: ArrayLike | None
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Validate a demonstration; differentiate numerically where derivatives are missing.
+
+    Returns t (T,), y, ẏ, ÿ of shape (T, D).
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or t.size < 3:
+        raise ValueError(f"t must be a 1-d array of at least 3 times, got shape {t.shape}")
+    if np.any(np.diff(t) <= 0) or not np.all(np.isfinite(t)):
+        raise ValueError("t must be finite and strictly increasing")
+    if y.ndim == 1:
+        y = y[:, None]
+    if y.ndim != 2 or y.shape[0] != t.size:
+        raise ValueError(f"y must have shape (T,) or (T, D) with T={t.size}, got {y.shape}")
+    yd = np.gradient(y, t, axis=0, edge_order=2) if yd is None else np.asarray(yd, float)
+    ydd = np.gradient(yd, t, axis=0, edge_order=2) if ydd is None else np.asarray(ydd, float)
+    yd = yd.reshape(y.shape) if yd.size == y.size else yd
+    ydd = ydd.reshape(y.shape) if ydd.size == y.size else ydd
+    if yd.shape != y.shape or ydd.shape != y.shape:
+        raise ValueError(f"yd and ydd must have the shape of y {y.shape}")
+    if not (np.all(np.isfinite(y)) and np.all(np.isfinite(yd)) and np.all(np.isfinite(ydd))):
+        raise ValueError("the demonstration contains NaN or inf")
+    return t, y, yd, ydd

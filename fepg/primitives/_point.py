@@ -1,0 +1,167 @@
+"""Point attractor (discrete movement primitive), DESIGN.md §5 / free-energy paper eq. 26."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._base import MovementPrimitive, demonstration
+from ._basis import gaussian_basis, gaussian_features
+
+ALPHA_ONE_PERCENT = float(np.log(100.0))
+"""Canonical decay rate for which x(τ) = 1% of x(0)."""
+
+
+class PointAttractor(MovementPrimitive):
+    r"""Discrete dynamic movement primitive as a controlled SDE, linear in θ.
+
+    .. math::
+
+        \tau \dot x = -\alpha x, \qquad
+        \tau \dot z_d = \alpha_z (\beta_z (g_d - y_d) - z_d) + f_d(x), \qquad
+        \tau \dot y_d = z_d,
+
+        f_d(x) = \frac{\sum_i K_i(x) \theta_{d,i}}{\sum_i K_i(x)}\, x\, a_d, \qquad
+        K_i(x) = \exp(-\tfrac12 h_i (x - c_i)^2),
+
+    with state ``(x, z_1..z_D, y_1..y_D)``. Centres are evenly spaced in time along
+    ``x(t) = exp(-α t / τ)`` and widths set by ``overlap`` (see
+    :func:`~fepg.primitives.gaussian_basis`).
+
+    Parameters
+    ----------
+    n_basis : int
+        Kernels per DOF (>= 1).
+    n_dofs : int
+        Degrees of freedom D sharing the canonical system.
+    tau : float
+        Time constant τ > 0: the phase has decayed to 1% at t = τ (default α).
+    goal, start : float or array_like, shape (D,)
+        Goal g and start y₀.
+    alpha : float, optional
+        Canonical decay rate; default ln 100 (x(τ) = 0.01).
+    alpha_z, beta_z : float
+        Spring-damper gains; defaults 25 and α_z/4 (critically damped).
+    scaling : {"goal", "none"} or float or array_like, shape (D,)
+        Forcing scale a_d: ``"goal"`` gives ``g − y₀`` as in the paper; ``"none"``
+        gives 1; a number gives a fixed amplitude. With ``"goal"`` and g = y₀ the
+        forcing vanishes identically: the primitive stays at rest, θ has no effect
+        (a warning says so) and :meth:`fit` refuses. Use ``"none"`` or an amplitude
+        for movements that return to their start.
+    overlap : float
+        Height at which neighbouring kernels cross, in (0, 1).
+    exploration : float or array_like, shape (P, P), optional
+        Standard deviation σ (Σ = σ² I) or covariance Σ per unit time of the
+        parameter noise: the drift becomes F + G(θ + ε) with ε dt = L dW. None or 0
+        gives deterministic rollouts.
+    """
+
+    n_canonical = 1
+
+    def __init__(
+        self,
+        n_basis: int = 10,
+        n_dofs: int = 1,
+        *,
+        tau: float = 1.0,
+        goal: float | ArrayLike = 1.0,
+        start: float | ArrayLike = 0.0,
+        alpha: float | None = None,
+        alpha_z: float = 25.0,
+        beta_z: float | None = None,
+        scaling: Literal["goal", "none"] | float | ArrayLike = "goal",
+        overlap: float = 0.5,
+        exploration: float | ArrayLike | None = None,
+    ) -> None:
+        self.alpha = ALPHA_ONE_PERCENT if alpha is None else float(alpha)
+        if not np.isfinite(self.alpha) or self.alpha <= 0:
+            raise ValueError(f"alpha must be a finite number > 0, got {alpha!r}")
+        self.centres, self.widths = gaussian_basis(n_basis, self.alpha, overlap)
+        self.overlap = overlap
+        self._scaling = scaling
+        super().__init__(n_dofs, n_basis, tau, goal, start, alpha_z, beta_z, exploration)
+        self.scaling = scaling
+
+    @property
+    def scaling(self):
+        """The forcing-scale rule ("goal", "none" or fixed amplitudes)."""
+        return self._scaling
+
+    @scaling.setter
+    def scaling(self, value) -> None:
+        if isinstance(value, str):
+            if value not in ("goal", "none"):
+                raise ValueError(f"scaling must be 'goal', 'none' or amplitudes, got {value!r}")
+            self._scaling = value
+        else:
+            self._scaling = self._dof_vector(value, "scaling")
+        self._check_scale()
+
+    def forcing_scale(self) -> NDArray[np.float64]:
+        """a_d: g − y₀, 1, or the fixed amplitude, shape (D,)."""
+        if isinstance(self._scaling, str):
+            if self._scaling == "goal":
+                return self._goal - self._start
+            return np.ones(self.n_dofs)
+        return self._scaling
+
+    def canonical_drift(self, xc):
+        """τ ẋ = −α x."""
+        return -self.alpha * xc / self._tau
+
+    def canonical_initial_state(self):
+        """x(0) = 1."""
+        return np.ones(1)
+
+    def phase(self, t: ArrayLike) -> NDArray[np.float64]:
+        """The exact canonical trajectory x(t) = exp(−α t / τ)."""
+        return np.exp(-self.alpha * np.asarray(t, dtype=float) / self._tau)
+
+    def features(self, xc):
+        """Φ(x) = K(x) x / Σ K(x), shape (K, n_basis)."""
+        x = xc[:, 0]
+        return gaussian_features(x, self.centres, self.widths) * x[:, None]
+
+    def fit(
+        self,
+        t: ArrayLike,
+        y: ArrayLike,
+        yd: ArrayLike | None = None,
+        ydd: ArrayLike | None = None,
+        *,
+        regularization: float = 1e-8,
+    ) -> PointAttractor:
+        """Imitate a demonstration by ridge regression on the forcing target.
+
+        Sets start = y(t₀), goal = y(t_end), τ = t_end − t₀ and θ. The ridge
+        term ``regularization · tr(ΦᵀΦ)/B`` keeps the problem well posed when the
+        kernels outnumber the samples or some kernel sees no data.
+
+        Parameters
+        ----------
+        t : array_like, shape (T,)
+            Sample times (strictly increasing).
+        y : array_like, shape (T,) or (T, D)
+            Positions.
+        yd, ydd : array_like, shape like y, optional
+            Velocities and accelerations; finite differences of y when omitted.
+        regularization : float
+            Relative ridge weight (>= 0).
+
+        Returns
+        -------
+        PointAttractor
+            self, fitted.
+        """
+        t, y, yd, ydd = demonstration(t, y, yd, ydd)
+        if y.shape[1] != self.n_dofs:
+            raise ValueError(f"y has {y.shape[1]} DOFs, the primitive has {self.n_dofs}")
+        if regularization < 0:
+            raise ValueError(f"regularization must be >= 0, got {regularization!r}")
+        self._start, self._goal = y[0].copy(), y[-1].copy()
+        self.tau = t[-1] - t[0]
+        phase = self.phase(t - t[0])[:, None]
+        self._fit_forcing(phase, y, yd, ydd, regularization)
+        return self
