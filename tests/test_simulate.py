@@ -152,3 +152,17 @@ def test_save_and_load_roundtrip_without_pickle(tmp_path, merton):
     np.testing.assert_array_equal(again.x, paths.x)
     with np.load(f, allow_pickle=False) as data:
         assert all(data[k].dtype != object for k in data.files)
+
+
+def test_deterministic_model_without_brownian_motion():
+    """m = 0: an ODE. Euler has global error O(h), SRI2 (Heun without noise) O(h²)."""
+    model = JumpDiffusion(lambda t, x: -x, np.zeros((1, 0)), noise="additive")
+    errors = {"euler": [], "sri2": []}
+    for n in (20, 40, 80):
+        for method in errors:
+            paths = simulate(model, [1.0], np.linspace(0, 1, n + 1), 2, method=method)
+            assert paths.dW.shape == (2, n, 0)
+            errors[method].append(abs(paths.x[0, -1, 0] - np.exp(-1.0)))
+    # halving h divides the error by 2^order; deterministic, so a tight band
+    assert np.allclose(np.diff(np.log2(errors["euler"])), -1.0, atol=0.05)
+    assert np.allclose(np.diff(np.log2(errors["sri2"])), -2.0, atol=0.1)

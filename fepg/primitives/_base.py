@@ -70,7 +70,7 @@ class MovementPrimitive(JumpDiffusion):
         self.z_index = slice(c, c + d)
         self.y_index = slice(c + d, c + 2 * d)
         super().__init__(
-            self._drift, np.zeros((self.n_state, 1)), noise="additive", name=type(self).__name__
+            self._drift, np.zeros((self.n_state, 0)), noise="additive", name=type(self).__name__
         )
         self.exploration = exploration
 
@@ -171,8 +171,8 @@ class MovementPrimitive(JumpDiffusion):
                 raise ValueError("exploration covariance must be symmetric positive semi-definite")
             lam, vec = np.linalg.eigh(cov)
             self._chol = vec * np.sqrt(np.clip(lam, 0.0, None))
-        if self._chol is None:  # deterministic: one dummy Brownian motion, zero coefficient
-            self.noise, self.diffusion = "additive", np.zeros((self.n_state, 1))
+        if self._chol is None:  # deterministic: no Brownian motion at all (m = 0)
+            self.noise, self.diffusion = "additive", np.zeros((self.n_state, 0))
             self.constant_diffusion = self.diffusion
             self._constant_diffusion_t = np.ascontiguousarray(self.diffusion.T)
         else:
@@ -228,9 +228,9 @@ class MovementPrimitive(JumpDiffusion):
         return out.reshape(k, self.n_state, self.n_params)
 
     def noise_matrix(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """C = G L, shape (K, n, P) (zeros, shape (n, 1), without exploration)."""
+        """C = G L, shape (K, n, P) (shape (n, 0): no noise, without exploration)."""
         if self._chol is None:
-            return np.zeros((self.n_state, 1))
+            return np.zeros((self.n_state, 0))
         return self.G(x) @ self._chol
 
     def forcing(self, x: NDArray[np.float64]) -> NDArray[np.float64]:

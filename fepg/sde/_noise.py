@@ -259,6 +259,8 @@ def _iterated_integrals(root, block, dw_tm, dt) -> NDArray[np.float64]:
     from sdeint import Ikpw
 
     n_steps, n_paths, m = dw_tm.shape
+    if m == 0:  # a deterministic model: nothing to integrate
+        return np.zeros((n_paths, n_steps, 0, 0))
     xi = (dw_tm / np.sqrt(dt)[:, None, None]).reshape(-1, m)
     _, unit = Ikpw(xi, 1.0, generator=_stream(root, block, _LEVY))
     unit = unit.reshape(n_steps, n_paths, m, m) * dt[:, None, None, None]

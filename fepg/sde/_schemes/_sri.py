@@ -92,6 +92,8 @@ def _columns_at_stages(model, t, stages, at_x):
     ``at_x``: every stage state equals x, so one evaluation of C suffices.
     """
     k, n, m = stages.shape
+    if m == 0:  # deterministic model
+        return stages
     if at_x:
         return model.diffusion_matrix(t, stages[:, :, 0])
     flat = np.moveaxis(stages, 2, 1).reshape(k * m, n)  # row (path, l)
