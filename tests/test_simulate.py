@@ -166,3 +166,19 @@ def test_deterministic_model_without_brownian_motion():
     # halving h divides the error by 2^order; deterministic, so a tight band
     assert np.allclose(np.diff(np.log2(errors["euler"])), -1.0, atol=0.05)
     assert np.allclose(np.diff(np.log2(errors["sri2"])), -2.0, atol=0.1)
+
+
+@pytest.mark.parametrize("save_at", ["all", "final", [0, 5, 200]])
+def test_nonfinite_step_is_exact_whatever_is_stored(save_at):
+    """All storage modes report the same first bad step (the windowed check is exact)."""
+    model = JumpDiffusion(lambda t, x: x**2, np.zeros((1, 0)), noise="additive")
+    x0 = np.array([[0.1], [3.0], [2.0]])
+    t = np.linspace(0, 1, 201)
+    with np.errstate(over="ignore", invalid="ignore"):
+        flagged = simulate(model, x0, t, on_nonfinite="flag", save_at=save_at)
+        reference = simulate(model, x0, t, on_nonfinite="flag", save_at="final")
+        with pytest.raises(FloatingPointError) as info:
+            simulate(model, x0, t, save_at=save_at)
+    np.testing.assert_array_equal(flagged.nonfinite_step, reference.nonfinite_step)
+    assert flagged.nonfinite_step[0] == -1 and flagged.nonfinite_step[1] < flagged.nonfinite_step[2]
+    assert info.value.path == 1 and info.value.step == flagged.nonfinite_step[1]

@@ -217,25 +217,56 @@ def draw_noise(
     Noise
         With ``dW`` of shape (stop - start, N, m).
     """
-    parts = []
     first, last = start // BLOCK_PATHS, (stop - 1) // BLOCK_PATHS
+    if first == last:
+        lo = first * BLOCK_PATHS
+        size = min(n_total - lo, BLOCK_PATHS)
+        part = _draw_block(root, first, t, size, m, rates, mark_sampler, levy)
+        keep = slice(start - lo, stop - lo)
+        return part if keep == slice(0, size) else part.select(keep)
+    # Several blocks: copy each into one time-major buffer as it is drawn, so the
+    # peak memory is the chunk plus one block (not the chunk twice).
+    n_steps, n = t.size - 1, stop - start
+    q = 0 if rates is None else rates.size
+    dw = np.empty((n_steps, n, m))
+    dn = np.empty((n_steps, n, q), dtype=np.int64)
+    iterated = np.empty((n_steps, n, m, m)) if levy else None
+    events = []
     for block in range(first, last + 1):
         lo = block * BLOCK_PATHS
         size = min(n_total - lo, BLOCK_PATHS)
         part = _draw_block(root, block, t, size, m, rates, mark_sampler, levy)
         keep = slice(max(start - lo, 0), min(stop - lo, size))
-        parts.append(part if keep == slice(0, size) else part.select(keep))
-    return parts[0] if len(parts) == 1 else concatenate(parts)
+        part = part if keep == slice(0, size) else part.select(keep)
+        dst = slice(lo + keep.start - start, lo + keep.stop - start)
+        dw[:, dst] = np.swapaxes(part.dW, 0, 1)
+        dn[:, dst] = np.swapaxes(part.dN, 0, 1)
+        if levy:
+            iterated[:, dst] = np.swapaxes(part.I, 0, 1)
+        if part.events is not None:
+            events.append(replace(part.events, path=part.events.path + dst.start))
+        del part
+    merged = None
+    if events:
+        merged = JumpEvents(
+            **{f: np.concatenate([getattr(e, f) for e in events]) for f in _EVENT_FIELDS}
+        )
+    return Noise(
+        t=t,
+        dW=np.swapaxes(dw, 0, 1),
+        dN=np.swapaxes(dn, 0, 1),
+        events=merged,
+        I=None if iterated is None else np.swapaxes(iterated, 0, 1),
+    )
 
 
 def _draw_block(root, block, t, n_paths, m, rates, mark_sampler, levy) -> Noise:
     dt = np.diff(t)
     n_steps = dt.size
-    dw_tm = _stream(root, block, _DW).standard_normal((n_steps, n_paths, m))
-    if np.ptp(dt) <= 1e-12 * dt[0]:  # uniform grid: one scalar, in place
-        dw_tm *= np.sqrt(dt[0])
-    else:
-        dw_tm *= np.sqrt(dt)[:, None, None]
+    # N(0, dt) in one pass (the same numbers as sqrt(dt) * standard_normal)
+    uniform = np.ptp(dt) <= 1e-12 * dt[0]
+    scale = np.sqrt(dt[0]) if uniform else np.sqrt(dt)[:, None, None]
+    dw_tm = _stream(root, block, _DW).normal(0.0, scale, (n_steps, n_paths, m))
     dw = dw_tm.transpose(1, 0, 2)
     iterated = _iterated_integrals(root, block, dw_tm, dt) if levy else None
     q = 0 if rates is None else rates.size

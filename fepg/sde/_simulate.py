@@ -16,6 +16,10 @@ from ._schemes import SCHEMES, StepInputs
 
 Policy = Callable[[float, NDArray[np.float64]], ArrayLike]
 
+_CHECK_EVERY = 16
+"""With every state stored, NaN/inf are looked for once per window of this many
+steps (one reduction), then located exactly to the first bad step."""
+
 
 class NonFiniteError(FloatingPointError):
     """A path produced NaN or inf.
@@ -208,6 +212,7 @@ def simulate(
             start,
         )
         parts.append((xs, us, chunk_noise if record_noise else None, totals, bad))
+        chunk_noise = None  # free this chunk's noise before the next one is drawn
     return _assemble(parts, grid, save_idx, noise, record_noise, method, policy is not None)
 
 
@@ -247,8 +252,17 @@ def _integrate_chunk(
         slot = slot_of[j + 1]
         out = xs[slot] if slot >= 0 else None
         x_next = scheme.step(inputs, j, tj, dt[j], x, u, out)
-        if not np.isfinite(np.add.reduce(x_next, axis=None)):
-            _on_nonfinite(x_next, j, tj, bad_step, offset, scheme.name)
+        if not save_all:
+            if not np.isfinite(np.add.reduce(x_next, axis=None)):
+                _on_nonfinite(x_next, j, tj, bad_step, offset, scheme.name)
+        elif (j + 1) % _CHECK_EVERY == 0 or j + 1 == n_steps:
+            # stored states: one reduction over the last window of steps, then locate
+            lo = j + 1 - ((j % _CHECK_EVERY) + 1)
+            if out is not None and x_next is not out:
+                out[...] = x_next
+            if not np.isfinite(np.add.reduce(xs[lo + 1 : j + 2], axis=None)):
+                for i in range(lo, j + 1):
+                    _on_nonfinite(xs[i + 1], i, grid[i], bad_step, offset, scheme.name)
         if accumulate:
             step = Step(j, tj, dt[j], x, x_next, u, inputs.dw[j], inputs.dn[j])
             for name, fn in accumulate.items():

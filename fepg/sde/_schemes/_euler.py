@@ -23,11 +23,10 @@ class Euler(Scheme):
 
     def step(self, inputs: StepInputs, k, t, dt, x, u, out=None):
         model = inputs.model
-        x_next = model.drift_at(t, x, u) * dt
+        # never modify the user's drift array in place (it may be cached)
+        x_next = np.multiply(model.drift_at(t, x, u), dt, out=out)
         x_next += x
-        x_next = np.add(
-            x_next, model.apply_diffusion(model.diffusion_at(t, x), inputs.dw[k]), out=out
-        )
+        x_next += model.apply_diffusion(model.diffusion_at(t, x), inputs.dw[k])
         rows = inputs.events_in_step(k)
         if rows is not None:
             events = inputs.noise.events
