@@ -92,10 +92,11 @@ class MovementPrimitive(JumpDiffusion):
     def set_params(self, theta: ArrayLike) -> None:
         """Set θ from a flat vector of shape (P,) (or an array of shape (D, n_basis))."""
         arr = np.asarray(theta, dtype=float)
-        if arr.size != self.n_params or arr.ndim not in (1, 2):
+        shapes = ((self.n_params,), (self.n_dofs, self.n_basis))
+        if arr.shape not in shapes:
             raise ValueError(
-                f"theta must have {self.n_params} entries (n_dofs={self.n_dofs} x "
-                f"n_basis={self.n_basis}), got shape {arr.shape}"
+                f"theta must have shape ({self.n_params},) or (n_dofs, n_basis) = "
+                f"({self.n_dofs}, {self.n_basis}), got shape {arr.shape}"
             )
         if not np.all(np.isfinite(arr)):
             raise ValueError("theta contains NaN or inf")
@@ -207,14 +208,36 @@ class MovementPrimitive(JumpDiffusion):
             )
 
     # -- the SDE --------------------------------------------------------------------
+    def canonical_matrix(self) -> NDArray[np.float64] | None:
+        """M with d(canonical)/dt = canonical @ M.T when the canonical system is linear."""
+        return None
+
+    def _linear_part(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(Aᵀ, b) with the affine part of F: x @ Aᵀ + b (cached on τ, gains and goal)."""
+        key = (self._tau, self.alpha_z, self.beta_z, self._goal.tobytes())
+        if getattr(self, "_linear_key", None) != key:
+            c, d, n = self.n_canonical, self.n_dofs, self.n_state
+            a = np.zeros((n, n))
+            canon = self.canonical_matrix()
+            if canon is not None:
+                a[:c, :c] = canon
+            zi, yi = np.arange(c, c + d), np.arange(c + d, c + 2 * d)
+            a[zi, zi] = -self.alpha_z / self._tau
+            a[zi, yi] = -self.alpha_z * self.beta_z / self._tau
+            a[yi, zi] = 1.0 / self._tau
+            b = np.zeros(n)
+            b[zi] = self.alpha_z * self.beta_z * self._goal / self._tau
+            self._linear_key, self._linear = key, (np.ascontiguousarray(a.T), b)
+        return self._linear
+
     def F(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Passive drift (θ = 0), shape (K, n), for states x of shape (K, n)."""
-        c = self.n_canonical
-        out = np.empty_like(x)
-        out[:, :c] = self.canonical_drift(x[:, :c])
-        z, y = x[:, self.z_index], x[:, self.y_index]
-        out[:, self.z_index] = self.alpha_z * (self.beta_z * (self._goal - y) - z) / self._tau
-        out[:, self.y_index] = z / self._tau
+        a_t, b = self._linear_part()
+        out = x @ a_t
+        out += b
+        if self.canonical_matrix() is None:
+            c = self.n_canonical
+            out[:, :c] = self.canonical_drift(x[:, :c])
         return out
 
     def G(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -234,13 +257,16 @@ class MovementPrimitive(JumpDiffusion):
         return self.G(x) @ self._chol
 
     def forcing(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """f_d = a_d Φᵀ θ_d, shape (K, D)."""
+        """f_d = a_d Φᵀ θ_d, shape (K, D), for states (or canonical states) x, shape (K, ≥ c)."""
         phi = self.features(x[:, : self.n_canonical])
         return (phi @ self._theta.T) * self.forcing_scale()
 
     def _drift(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         out = self.F(x)
-        out[:, self.z_index] += self.forcing(x) / self._tau
+        xc = x[:, : self.n_canonical]
+        if x.shape[0] > 1 and (xc == xc[0]).all():
+            xc = xc[:1]  # every path shares the (noise-free) canonical state: one row
+        out[:, self.z_index] += self.forcing(xc) / self._tau
         return out
 
     def _diffusion(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -328,12 +354,19 @@ class MovementPrimitive(JumpDiffusion):
 
 
 def demonstration(
-    t: ArrayLike, y: ArrayLike, yd: ArrayLike | None, ydd: ArrayLike | None
+    t: ArrayLike,
+    y: ArrayLike,
+    yd: ArrayLike | None,
+    ydd: ArrayLike | None,
+    n_dofs: int,
+    regularization: float,
 ) -> tuple[NDArray, NDArray, NDArray, NDArray]:
     """Validate a demonstration; differentiate numerically where derivatives are missing.
 
     Returns t (T,), y, ẏ, ÿ of shape (T, D).
     """
+    if not np.isfinite(regularization) or regularization < 0:
+        raise ValueError(f"regularization must be >= 0, got {regularization!r}")
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     if t.ndim != 1 or t.size < 3:
@@ -344,12 +377,19 @@ def demonstration(
         y = y[:, None]
     if y.ndim != 2 or y.shape[0] != t.size:
         raise ValueError(f"y must have shape (T,) or (T, D) with T={t.size}, got {y.shape}")
-    yd = np.gradient(y, t, axis=0, edge_order=2) if yd is None else np.asarray(yd, float)
-    ydd = np.gradient(yd, t, axis=0, edge_order=2) if ydd is None else np.asarray(ydd, float)
-    yd = yd.reshape(y.shape) if yd.size == y.size else yd
-    ydd = ydd.reshape(y.shape) if ydd.size == y.size else ydd
-    if yd.shape != y.shape or ydd.shape != y.shape:
-        raise ValueError(f"yd and ydd must have the shape of y {y.shape}")
+
+    def derivative(value, of, name):
+        if value is None:
+            return np.gradient(of, t, axis=0, edge_order=2)
+        arr = np.asarray(value, dtype=float)
+        if arr.size != y.size:
+            raise ValueError(f"{name} must have the shape of y {y.shape}, got {arr.shape}")
+        return arr.reshape(y.shape)
+
+    yd = derivative(yd, y, "yd")
+    ydd = derivative(ydd, yd, "ydd")
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(yd)) and np.all(np.isfinite(ydd))):
         raise ValueError("the demonstration contains NaN or inf")
+    if y.shape[1] != n_dofs:
+        raise ValueError(f"y has {y.shape[1]} DOFs, the primitive has {n_dofs}")
     return t, y, yd, ydd

@@ -77,7 +77,7 @@ class LimitCycle(MovementPrimitive):
         self.overlap = overlap
         self._amplitude = _positive(amplitude, "amplitude")
         self.mu = _positive(mu, "mu")
-        self.v0 = np.array([self._amplitude, 0.0])
+        self._v0 = None
         start = goal if start is None else start
         super().__init__(n_dofs, n_basis, tau, goal, start, alpha_z, beta_z, exploration)
 
@@ -89,6 +89,21 @@ class LimitCycle(MovementPrimitive):
     @amplitude.setter
     def amplitude(self, value: float) -> None:
         self._amplitude = _positive(value, "amplitude")
+
+    @property
+    def v0(self) -> NDArray[np.float64]:
+        """Initial oscillator state (v₁, v₂), shape (2,); default (r, 0), on the cycle."""
+        return np.array([self._amplitude, 0.0]) if self._v0 is None else self._v0.copy()
+
+    @v0.setter
+    def v0(self, value: ArrayLike | None) -> None:
+        if value is None:
+            self._v0 = None
+            return
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"v0 must be a finite array of shape (2,) or None, got {value!r}")
+        self._v0 = arr.copy()
 
     def forcing_scale(self) -> NDArray[np.float64]:
         """a_d = r for every DOF."""
@@ -107,7 +122,7 @@ class LimitCycle(MovementPrimitive):
         return out
 
     def canonical_initial_state(self):
-        """φ = 0 and (v₁, v₂) = ``v0`` (default (r, 0), on the cycle)."""
+        """φ = 0 and (v₁, v₂) = ``v0`` (default (r, 0): on the cycle of the current r)."""
         return np.array([0.0, *self.v0])
 
     def features(self, xc):
@@ -148,9 +163,7 @@ class LimitCycle(MovementPrimitive):
         LimitCycle
             self, fitted.
         """
-        t, y, yd, ydd = demonstration(t, y, yd, ydd)
-        if y.shape[1] != self.n_dofs:
-            raise ValueError(f"y has {y.shape[1]} DOFs, the primitive has {self.n_dofs}")
+        t, y, yd, ydd = demonstration(t, y, yd, ydd, self.n_dofs, regularization)
         self.tau = 1.0 / (2.0 * np.pi * _positive(frequency, "frequency"))
         self._goal = y.mean(axis=0)
         self._start = y[0].copy()

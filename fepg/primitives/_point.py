@@ -111,6 +111,10 @@ class PointAttractor(MovementPrimitive):
         """τ ẋ = −α x."""
         return -self.alpha * xc / self._tau
 
+    def canonical_matrix(self):
+        """The canonical system is linear: M = [[−α/τ]]."""
+        return np.array([[-self.alpha / self._tau]])
+
     def canonical_initial_state(self):
         """x(0) = 1."""
         return np.ones(1)
@@ -155,11 +159,13 @@ class PointAttractor(MovementPrimitive):
         PointAttractor
             self, fitted.
         """
-        t, y, yd, ydd = demonstration(t, y, yd, ydd)
-        if y.shape[1] != self.n_dofs:
-            raise ValueError(f"y has {y.shape[1]} DOFs, the primitive has {self.n_dofs}")
-        if regularization < 0:
-            raise ValueError(f"regularization must be >= 0, got {regularization!r}")
+        t, y, yd, ydd = demonstration(t, y, yd, ydd, self.n_dofs, regularization)
+        if self._scaling == "goal" and np.any(y[0] == y[-1]):
+            raise ValueError(
+                f"cannot fit with scaling='goal': the demonstration ends where it starts for "
+                f"DOF(s) {np.flatnonzero(y[0] == y[-1]).tolist()}, so the forcing scale "
+                "g − y₀ is 0; use scaling='none' or a fixed amplitude"
+            )
         self._start, self._goal = y[0].copy(), y[-1].copy()
         self.tau = t[-1] - t[0]
         phase = self.phase(t - t[0])[:, None]

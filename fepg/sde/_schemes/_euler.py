@@ -26,7 +26,8 @@ class Euler(Scheme):
         # never modify the user's drift array in place (it may be cached)
         x_next = np.multiply(model.drift_at(t, x, u), dt, out=out)
         x_next += x
-        x_next += model.apply_diffusion(model.diffusion_at(t, x), inputs.dw[k])
+        if inputs.dw.shape[2]:  # m = 0: an ODE, nothing to add
+            x_next += model.apply_diffusion(model.diffusion_at(t, x), inputs.dw[k])
         rows = inputs.events_in_step(k)
         if rows is not None:
             events = inputs.noise.events
