@@ -63,6 +63,7 @@ class MovementPrimitive(JumpDiffusion):
         self.alpha_z = _positive(alpha_z, "alpha_z")
         self.beta_z = self.alpha_z / 4.0 if beta_z is None else _positive(beta_z, "beta_z")
         self._goal = self._dof_vector(goal, "goal")
+        self._goal_version, self._linear_key = 0, None  # cache key of the affine drift
         self._start = self._dof_vector(start, "start")
         self._theta = np.zeros((self.n_dofs, self.n_basis))
         self.start_velocity = np.zeros(self.n_dofs)  # ẏ₀ used by reset(); fit sets it
@@ -127,8 +128,12 @@ class MovementPrimitive(JumpDiffusion):
 
     @goal.setter
     def goal(self, value: ArrayLike) -> None:
-        self._goal = self._dof_vector(value, "goal")
+        self._set_goal(self._dof_vector(value, "goal"))
         self._check_scale()
+
+    def _set_goal(self, goal: NDArray[np.float64]) -> None:
+        self._goal = goal
+        self._goal_version += 1
 
     @property
     def start(self) -> NDArray[np.float64]:
@@ -214,8 +219,8 @@ class MovementPrimitive(JumpDiffusion):
 
     def _linear_part(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(Aᵀ, b) with the affine part of F: x @ Aᵀ + b (cached on τ, gains and goal)."""
-        key = (self._tau, self.alpha_z, self.beta_z, self._goal.tobytes())
-        if getattr(self, "_linear_key", None) != key:
+        key = (self._tau, self.alpha_z, self.beta_z, self._goal_version)
+        if self._linear_key != key:
             c, d, n = self.n_canonical, self.n_dofs, self.n_state
             a = np.zeros((n, n))
             canon = self.canonical_matrix()
@@ -227,15 +232,20 @@ class MovementPrimitive(JumpDiffusion):
             a[yi, zi] = 1.0 / self._tau
             b = np.zeros(n)
             b[zi] = self.alpha_z * self.beta_z * self._goal / self._tau
-            self._linear_key, self._linear = key, (np.ascontiguousarray(a.T), b)
+            self._linear_key = key
+            self._linear = (np.ascontiguousarray(a.T), b, canon is not None)
         return self._linear
 
     def F(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Passive drift (θ = 0), shape (K, n), for states x of shape (K, n)."""
-        a_t, b = self._linear_part()
+        return self._affine_drift(x, None)
+
+    def _affine_drift(self, x, extra_bias) -> NDArray[np.float64]:
+        """x Aᵀ + b (+ extra_bias), with the canonical rows filled in when nonlinear."""
+        a_t, b, canonical_linear = self._linear_part()
         out = x @ a_t
-        out += b
-        if self.canonical_matrix() is None:
+        out += b if extra_bias is None else b + extra_bias
+        if not canonical_linear:
             c = self.n_canonical
             out[:, :c] = self.canonical_drift(x[:, :c])
         return out
@@ -261,11 +271,24 @@ class MovementPrimitive(JumpDiffusion):
         phi = self.features(x[:, : self.n_canonical])
         return (phi @ self._theta.T) * self.forcing_scale()
 
+    def _forcing_one(self, xc: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The forcing (D,) for a single canonical state xc (c,); subclasses may speed it up."""
+        return self.forcing(xc[None, :])[0]
+
     def _drift(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        out = self.F(x)
         xc = x[:, : self.n_canonical]
-        if x.shape[0] > 1 and (xc == xc[0]).all():
-            xc = xc[:1]  # every path shares the (noise-free) canonical state: one row
+        first = xc[0]
+        if x.shape[0] > 1 and (xc == first).all():
+            # every path shares the (noise-free) canonical state: the forcing is one row
+            a_t, b, canonical_linear = self._linear_part()
+            bias = b.copy()
+            bias[self.z_index] += self._forcing_one(first) / self._tau
+            if canonical_linear:
+                out = x @ a_t
+                out += bias
+                return out
+            return self._affine_drift(x, bias - b)
+        out = self._affine_drift(x, None)
         out[:, self.z_index] += self.forcing(xc) / self._tau
         return out
 

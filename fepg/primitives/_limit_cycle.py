@@ -129,6 +129,11 @@ class LimitCycle(MovementPrimitive):
         """Φ(φ) = K(φ) / Σ K(φ), shape (K, n_basis); the scale r is in ``forcing_scale``."""
         return von_mises_features(xc[:, 0], self.centres, self.widths)
 
+    def _forcing_one(self, xc):
+        log_k = self.widths * (np.cos(xc[0] - self.centres) - 1.0)
+        w = np.exp(log_k - log_k.max())
+        return (self._theta @ w) * (self._amplitude / w.sum())
+
     def fit(
         self,
         t: ArrayLike,
@@ -165,7 +170,7 @@ class LimitCycle(MovementPrimitive):
         """
         t, y, yd, ydd = demonstration(t, y, yd, ydd, self.n_dofs, regularization)
         self.tau = 1.0 / (2.0 * np.pi * _positive(frequency, "frequency"))
-        self._goal = y.mean(axis=0)
+        self._set_goal(y.mean(axis=0))
         self._start = y[0].copy()
         phase = np.mod((t - t[0]) / self._tau, 2 * np.pi)
         canonical = np.column_stack([phase, np.zeros((t.size, 2))])

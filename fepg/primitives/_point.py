@@ -79,6 +79,7 @@ class PointAttractor(MovementPrimitive):
         if not np.isfinite(self.alpha) or self.alpha <= 0:
             raise ValueError(f"alpha must be a finite number > 0, got {alpha!r}")
         self.centres, self.widths = gaussian_basis(n_basis, self.alpha, overlap)
+        self._neg_half_widths = -0.5 * self.widths
         self.overlap = overlap
         self._scaling = scaling
         super().__init__(n_dofs, n_basis, tau, goal, start, alpha_z, beta_z, exploration)
@@ -128,6 +129,18 @@ class PointAttractor(MovementPrimitive):
         x = xc[:, 0]
         return gaussian_features(x, self.centres, self.widths) * x[:, None]
 
+    def _forcing_one(self, xc):
+        # one phase value: 1-d arithmetic, the normalisation folded into a scalar; the
+        # log-kernels are <= 0, so only a total underflow needs the shift by their max
+        x = float(xc[0])
+        log_k = self._neg_half_widths * (x - self.centres) ** 2
+        w = np.exp(log_k)
+        total = float(w.sum())
+        if total < 1e-250:
+            w = np.exp(log_k - log_k.max())
+            total = float(w.sum())
+        return (self._theta @ w) * (x / total) * self.forcing_scale()
+
     def fit(
         self,
         t: ArrayLike,
@@ -166,7 +179,8 @@ class PointAttractor(MovementPrimitive):
                 f"DOF(s) {np.flatnonzero(y[0] == y[-1]).tolist()}, so the forcing scale "
                 "g − y₀ is 0; use scaling='none' or a fixed amplitude"
             )
-        self._start, self._goal = y[0].copy(), y[-1].copy()
+        self._start = y[0].copy()
+        self._set_goal(y[-1].copy())
         self.tau = t[-1] - t[0]
         phase = self.phase(t - t[0])[:, None]
         self._fit_forcing(phase, y, yd, ydd, regularization)

@@ -23,12 +23,14 @@ class Euler(Scheme):
 
     def step(self, inputs: StepInputs, k, t, dt, x, u, out=None):
         model = inputs.model
+        # (u is None exactly when the drift takes (t, x): simulate checked it)
+        f = model.drift(t, x) if u is None else model.drift(t, x, u)
         # never modify the user's drift array in place (it may be cached)
-        x_next = np.multiply(model.drift_at(t, x, u), dt, out=out)
+        x_next = np.multiply(f, dt, out=out)
         x_next += x
         if inputs.dw.shape[2]:  # m = 0: an ODE, nothing to add
             x_next += model.apply_diffusion(model.diffusion_at(t, x), inputs.dw[k])
-        rows = inputs.events_in_step(k)
+        rows = None if inputs.event_rows is None else inputs.events_in_step(k)
         if rows is not None:
             events = inputs.noise.events
             paths = events.path[rows]
