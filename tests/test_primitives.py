@@ -851,3 +851,17 @@ def test_exploration_rollouts_are_reproducible_and_replayable():
     np.testing.assert_array_equal(a.x, c.x)
     assert a.dW.shape == (8, 50, pa.n_params)
     assert np.std(a.x[:, -1, pa.y_index]) > 0
+
+
+@pytest.mark.parametrize("cls", [PointAttractor, LimitCycle])
+def test_paths_with_different_canonical_states_match_single_runs(cls):
+    """The drift's shared-phase shortcut must not leak between paths of different phase."""
+    prim = cls(6)
+    prim.set_params(np.random.default_rng(3).normal(size=prim.n_params) * 50)
+    x0 = np.repeat(prim.reset()[None, :], 3, axis=0)
+    x0[1, 0] = 0.5 if cls is PointAttractor else 1.0  # another phase for path 1
+    t = np.linspace(0, 1, 201)
+    together = simulate(prim, x0, t)
+    for i in range(3):
+        alone = simulate(prim, x0[i], t, 1)
+        np.testing.assert_allclose(together.x[i], alone.x[0], rtol=1e-13, atol=1e-13)
