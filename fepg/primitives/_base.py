@@ -260,6 +260,12 @@ class MovementPrimitive(JumpDiffusion):
             out[:, self.n_canonical + d, d, :] = scale[d] * phi
         return out.reshape(k, self.n_state, self.n_params)
 
+    def theta_jacobian(
+        self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """J_θF = G(x), shape (K, n, P): the declared linear structure, for estimators."""
+        return self.G(x)
+
     def noise_matrix(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """C = G L, shape (K, n, P) (shape (n, 0): no noise, without exploration)."""
         if self._chol is None:

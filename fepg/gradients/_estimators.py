@@ -1,0 +1,245 @@
+"""Likelihood-ratio and free-energy gradient estimators from rollout costs and scores.
+
+An estimator turns a batch of K rollouts — costs L (K,), scores s (K, P) and, when
+the cost depends on θ directly, ∇_θL (K, P) — into a :class:`GradientEstimate`.
+Estimators are small frozen objects (their settings) with one ``__call__``, so a
+training loop takes any of them, the comparators of later issues included.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import logsumexp
+
+
+@dataclass(frozen=True)
+class GradientEstimate:
+    """A gradient estimate with its uncertainty.
+
+    Attributes
+    ----------
+    gradient : ndarray, shape (P,)
+    stderr : ndarray, shape (P,)
+        Standard error of each entry (delta method for self-normalised weights
+        and the batch-mean score).
+    value : float
+        Estimate of the objective (E[L], or the free energy ξ).
+    value_stderr : float
+    ess : float
+        Effective sample size 1 / Σ wᵢ² (K for equal weights).
+    n_paths : int
+    per_sample : ndarray, shape (K, P)
+        The per-rollout terms g_i whose (weighted) mean is the gradient.
+    weights : ndarray, shape (K,)
+        The weights of those terms (1/K, or softmax(∓ρL)).
+    """
+
+    gradient: NDArray[np.float64]
+    stderr: NDArray[np.float64]
+    value: float
+    value_stderr: float
+    ess: float
+    n_paths: int
+    per_sample: NDArray[np.float64]
+    weights: NDArray[np.float64]
+
+
+def _check_batch(cost, score, cost_grad):
+    cost = np.asarray(cost, dtype=float)
+    score = np.asarray(score, dtype=float)
+    if cost.ndim != 1 or cost.size < 2:
+        raise ValueError(f"cost must have shape (K,) with K >= 2, got shape {cost.shape}")
+    k = cost.size
+    if score.ndim != 2 or score.shape[0] != k:
+        raise ValueError(f"score must have shape ({k}, P), got shape {score.shape}")
+    if not np.all(np.isfinite(cost)):
+        bad = np.flatnonzero(~np.isfinite(cost))
+        raise ValueError(f"cost is NaN or inf for rollouts {bad[:10].tolist()}")
+    if not np.all(np.isfinite(score)):
+        raise ValueError("score contains NaN or inf")
+    if cost_grad is None:
+        cost_grad = np.zeros_like(score)
+    else:
+        cost_grad = np.asarray(cost_grad, dtype=float)
+        if cost_grad.shape != score.shape:
+            raise ValueError(
+                f"cost_grad must have the shape of score {score.shape}, got {cost_grad.shape}"
+            )
+        if not np.all(np.isfinite(cost_grad)):
+            raise ValueError("cost_grad contains NaN or inf")
+    return cost, score, cost_grad
+
+
+@dataclass(frozen=True)
+class LikelihoodRatio:
+    """∇E[L] = E[∇_θL] + E[(L − b) s] (REINFORCE with the Girsanov score).
+
+    Parameters
+    ----------
+    baseline : {"none", "mean", "optimal"}
+        ``"mean"``: leave-one-out mean of the other rollouts' costs (keeps the
+        estimator exactly unbiased); ``"optimal"``: the variance-optimal
+        per-parameter baseline b_j = E[s_j² L] / E[s_j²], estimated from the
+        batch (bias O(1/K)).
+    """
+
+    baseline: Literal["none", "mean", "optimal"] = "mean"
+
+    def __post_init__(self) -> None:
+        if self.baseline not in ("none", "mean", "optimal"):
+            raise ValueError(f"baseline must be 'none', 'mean' or 'optimal', got {self.baseline!r}")
+
+    def __call__(
+        self, cost: ArrayLike, score: ArrayLike, cost_grad: ArrayLike | None = None
+    ) -> GradientEstimate:
+        """Estimate from costs (K,), scores (K, P) and optional ∇_θL (K, P)."""
+        cost, score, cost_grad = _check_batch(cost, score, cost_grad)
+        k = cost.size
+        if self.baseline == "none":
+            b = np.zeros((k, 1))
+        elif self.baseline == "mean":
+            b = ((cost.sum() - cost) / (k - 1))[:, None]
+        else:
+            s2 = score**2
+            b = ((s2 * cost[:, None]).sum(0) / np.maximum(s2.sum(0), 1e-300))[None, :]
+        terms = cost_grad + (cost[:, None] - b) * score
+        return GradientEstimate(
+            gradient=terms.mean(0),
+            stderr=terms.std(0, ddof=1) / np.sqrt(k),
+            value=float(cost.mean()),
+            value_stderr=float(cost.std(ddof=1) / np.sqrt(k)),
+            ess=float(k),
+            n_paths=k,
+            per_sample=terms,
+            weights=np.full(k, 1.0 / k),
+        )
+
+
+@dataclass(frozen=True)
+class FreeEnergy:
+    r"""Free-energy gradient (Lemma 2 / Theorem 1): ∇ξ = −(1/ρ) E_Q[s] + E_Q[∇_θL].
+
+    ``risk="seeking"`` estimates ξ = −(1/ρ) log E[exp(−ρL)] with self-normalised
+    weights w = softmax(−ρL); ``risk="averse"`` estimates ξ⁺ = (1/ρ) log E[exp(ρL)]
+    (gradient +(1/ρ) E_Q⁺[s] + E_Q⁺[∇L], w = softmax(ρL)). All exponentials go
+    through log-sum-exp, so costs of any size give finite weights.
+
+    Parameters
+    ----------
+    rho : float
+        Risk sensitivity ρ > 0.
+    risk : {"seeking", "averse"}
+    center_score : bool
+        Replace sᵢ by sᵢ − s̄ (a control variate: E[s] = 0 leaves the estimator
+        consistent and removes the −(1/ρ)s̄ term whose variance grows as ρ → 0).
+    rho_scale : {"fixed", "range"}
+        ``"range"`` uses ρ / (max L − min L) of the batch (PI²-style: ρ then
+        reads as a sensitivity per cost range, so it needs no retuning when costs
+        change scale).
+    """
+
+    rho: float = 1.0
+    risk: Literal["seeking", "averse"] = "seeking"
+    center_score: bool = True
+    rho_scale: Literal["fixed", "range"] = "fixed"
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.rho, (int, float, np.floating)) and np.isfinite(self.rho)) or (
+            self.rho <= 0
+        ):
+            raise ValueError(f"rho must be a finite number > 0, got {self.rho!r}")
+        if self.risk not in ("seeking", "averse"):
+            raise ValueError(f"risk must be 'seeking' or 'averse', got {self.risk!r}")
+        if self.rho_scale not in ("fixed", "range"):
+            raise ValueError(f"rho_scale must be 'fixed' or 'range', got {self.rho_scale!r}")
+
+    def effective_rho(self, cost: NDArray[np.float64]) -> float:
+        """ρ used for this batch (ρ, or ρ / cost range)."""
+        if self.rho_scale == "fixed":
+            return float(self.rho)
+        spread = float(cost.max() - cost.min())
+        return float(self.rho) / spread if spread > 0 else float(self.rho)
+
+    def __call__(
+        self, cost: ArrayLike, score: ArrayLike, cost_grad: ArrayLike | None = None
+    ) -> GradientEstimate:
+        """Estimate from costs (K,), scores (K, P) and optional ∇_θL (K, P)."""
+        cost, score, cost_grad = _check_batch(cost, score, cost_grad)
+        k = cost.size
+        rho = self.effective_rho(cost)
+        sign = -1.0 if self.risk == "seeking" else 1.0
+        a = sign * rho * cost
+        lse = logsumexp(a)
+        w = np.exp(a - lse)
+        value = sign * (lse - np.log(k)) / rho
+        s = score - score.mean(0) if self.center_score else score
+        terms = cost_grad + (sign / rho) * s
+        gradient = w @ terms
+        # delta method on the ratio of means (and on s̄ when centred): influence of rollout i
+        influence = k * w[:, None] * (terms - gradient)
+        if self.center_score:
+            influence -= (sign / rho) * s
+        stderr = np.sqrt((influence**2).sum(0) / (k * (k - 1)))
+        # delta method: Var(log Ȳ) ≈ Var(Y) / (K Ȳ²) = (K Σw² − 1) / (K − 1), Y = e^a
+        w2 = float(np.sum(w**2))
+        value_stderr = float(np.sqrt(max(k * w2 - 1.0, 0.0) / (k - 1)) / rho)
+        return GradientEstimate(
+            gradient=gradient,
+            stderr=stderr,
+            value=float(value),
+            value_stderr=value_stderr,
+            ess=1.0 / w2,
+            n_paths=k,
+            per_sample=terms,
+            weights=w,
+        )
+
+
+def likelihood_ratio(
+    cost: ArrayLike,
+    score: ArrayLike,
+    cost_grad: ArrayLike | None = None,
+    *,
+    baseline: Literal["none", "mean", "optimal"] = "mean",
+) -> GradientEstimate:
+    """``LikelihoodRatio(baseline)(cost, score, cost_grad)``: ∇E[L] and its standard error.
+
+    Parameters
+    ----------
+    cost : array_like, shape (K,)
+    score : array_like, shape (K, P)
+    cost_grad : array_like, shape (K, P), optional
+        ∇_θL of each rollout (the cost's explicit dependence on θ).
+    baseline : {"none", "mean", "optimal"}
+    """
+    return LikelihoodRatio(baseline)(cost, score, cost_grad)
+
+
+def free_energy(
+    cost: ArrayLike,
+    score: ArrayLike,
+    cost_grad: ArrayLike | None = None,
+    *,
+    rho: float,
+    risk: Literal["seeking", "averse"] = "seeking",
+    center_score: bool = True,
+    rho_scale: Literal["fixed", "range"] = "fixed",
+) -> GradientEstimate:
+    """``FreeEnergy(...)(cost, score, cost_grad)``: ∇ξ, ξ, ESS and standard errors.
+
+    Parameters
+    ----------
+    cost : array_like, shape (K,)
+    score : array_like, shape (K, P)
+    cost_grad : array_like, shape (K, P), optional
+    rho : float
+        ρ > 0.
+    risk : {"seeking", "averse"}
+    center_score : bool
+    rho_scale : {"fixed", "range"}
+    """
+    return FreeEnergy(rho, risk, center_score, rho_scale)(cost, score, cost_grad)

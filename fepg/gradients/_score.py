@@ -1,0 +1,230 @@
+"""The Girsanov (Radon–Nikodym) score of a path: Lemma 1 of the free-energy paper.
+
+For dx = F(x, u(θ), t) dt + C dw (+ jumps whose rates and sizes do not depend on θ),
+
+    s(θ) = Σ_k (J_θF_k)ᵀ (C_k C_kᵀ)⁺ C_k Δw_k = Σ_k (C_k⁺ J_θF_k)ᵀ Δw_k      (DESIGN.md §3)
+
+(using (C Cᵀ)⁺ C = (C⁺)ᵀ). Under Euler–Maruyama this is exactly the score of the
+discrete transition density, so estimators built on it are unbiased for the
+discretised system. It exists only when every column of J_θF lies in the range
+of C; otherwise the path measures are mutually singular and a
+:class:`SingularMeasureError` is raised.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fepg.sde import JumpDiffusion, Paths, Step
+
+ThetaJacobian = Callable[[float, NDArray[np.float64], NDArray[np.float64] | None], np.ndarray]
+
+RANGE_TOL = 1e-8
+"""Relative size of the part of J_θF outside the range of C that counts as singular."""
+
+
+class SingularMeasureError(ValueError):
+    """J_θF has a column outside the range of C: the two path measures are singular."""
+
+
+def resolve_jacobian(model: JumpDiffusion, jacobian: ThetaJacobian | None) -> ThetaJacobian:
+    """The θ-Jacobian of the drift: the user's, else the model's declared ``theta_jacobian``."""
+    if jacobian is not None:
+        if not callable(jacobian):
+            raise TypeError(f"jacobian must be callable (t, x, u) -> (K, n, P), got {jacobian!r}")
+        return jacobian
+    declared = getattr(model, "theta_jacobian", None)
+    if declared is None:
+        raise TypeError(
+            f"{model.name} declares no theta_jacobian; pass jacobian=(t, x, u) -> (K, n, P), "
+            "e.g. fepg.gradients.linear_policy_jacobian(...) or casadi_theta_jacobian(...)"
+        )
+    return declared
+
+
+def step_score(
+    model: JumpDiffusion,
+    jacobian: ThetaJacobian,
+    t: float,
+    x: NDArray[np.float64],
+    u: NDArray[np.float64] | None,
+    dw: NDArray[np.float64],
+    *,
+    check: bool = False,
+) -> NDArray[np.float64]:
+    """Score increment (C⁺ J_θF)ᵀ Δw of one step, shape (K, P).
+
+    Parameters
+    ----------
+    model : JumpDiffusion
+    jacobian : callable
+        ``(t, x, u) -> (K, n, P)``.
+    t : float
+    x : ndarray, shape (K, n)
+    u : ndarray, shape (K, p), or None
+    dw : ndarray, shape (K, m)
+    check : bool
+        Verify that J_θF lies in the range of C (raises SingularMeasureError).
+    """
+    jac = np.asarray(jacobian(t, x, u), dtype=float)
+    k, n = x.shape
+    if jac.ndim != 3 or jac.shape[:2] != (k, n):
+        raise ValueError(f"jacobian must return shape ({k}, {n}, P), got {jac.shape}")
+    c = model.diffusion_matrix(t, x)
+    if c.shape[2] == 0:
+        raise SingularMeasureError(
+            f"{model.name} has no noise (m = 0): the Girsanov score does not exist; "
+            "give the model exploration noise"
+        )
+    c_pinv = np.linalg.pinv(c)  # (K, m, n)
+    proj = c_pinv @ jac  # (K, m, P)
+    if check:
+        residual = jac - c @ proj
+        scale = np.abs(jac).max() or 1.0
+        bad = np.abs(residual).max(axis=(0, 1)) > RANGE_TOL * scale
+        if bad.any():
+            raise SingularMeasureError(
+                f"columns {np.flatnonzero(bad).tolist()} of J_θF are not in the range of the "
+                f"noise matrix C at t = {t:.6g}: θ moves the drift in a direction the noise "
+                "does not reach, so the path measures are singular and no likelihood-ratio "
+                "gradient exists (add noise in that direction, or differentiate pathwise)"
+            )
+    return np.einsum("kmp,km->kp", proj, dw)
+
+
+def girsanov_score(
+    model: JumpDiffusion,
+    paths: Paths,
+    *,
+    jacobian: ThetaJacobian | None = None,
+    until: int | None = None,
+    per_step: bool = False,
+) -> NDArray[np.float64]:
+    """The Girsanov score of each path, Σ_k (J_θF_k)ᵀ (C_k C_kᵀ)⁺ C_k Δw_k.
+
+    Parameters
+    ----------
+    model : JumpDiffusion
+        The model the paths were simulated with (θ as when simulated).
+    paths : Paths
+        Simulated with ``save_at="all"`` and recorded noise.
+    jacobian : callable, optional
+        ``(t, x, u) -> (K, n, P)``; default the model's ``theta_jacobian``
+        (declared linear structure, e.g. a movement primitive's G).
+    until : int, optional
+        Sum only the steps k < until (the causal score of a cost that depends on
+        the path up to grid index ``until``).
+    per_step : bool
+        Return the increments, shape (K, N', P), instead of their sum.
+
+    Returns
+    -------
+    ndarray, shape (K, P) (or (K, N', P) with ``per_step``)
+
+    Notes
+    -----
+    Jumps: when jump rates and amplitudes do not depend on θ the jump part of the
+    Radon–Nikodym derivative is 1, so the same score applies to jump diffusions
+    (free-energy paper, Section V).
+    """
+    if paths.noise is None:
+        raise ValueError("paths must carry recorded noise (simulate with record_noise=True)")
+    n_steps = paths.grid.size - 1
+    if paths.x.shape[1] != n_steps + 1:
+        raise ValueError("paths must store every time point (simulate with save_at='all')")
+    if paths.u is None and model.takes_control:
+        raise ValueError("the model takes a control but the paths have no recorded u")
+    stop = n_steps if until is None else int(until)
+    if not 0 <= stop <= n_steps:
+        raise ValueError(f"until must lie in [0, {n_steps}], got {until!r}")
+    jac = resolve_jacobian(model, jacobian)
+    increments = []
+    for k in range(stop):
+        u = None if paths.u is None else paths.u[:, k]
+        increments.append(
+            step_score(model, jac, paths.grid[k], paths.x[:, k], u, paths.dW[:, k], check=k == 0)
+        )
+    if not increments:
+        p = np.asarray(jac(paths.grid[0], paths.x[:, 0], None)).shape[2]
+        increments = [np.zeros((paths.n_paths, p))]
+    out = np.stack(increments, axis=1)
+    return out if per_step else out.sum(axis=1)
+
+
+def score_accumulator(
+    model: JumpDiffusion, jacobian: ThetaJacobian | None = None
+) -> Callable[[Step], NDArray[np.float64]]:
+    """An ``accumulate`` function for :func:`fepg.sde.simulate` that sums the score on the fly.
+
+    ``simulate(..., accumulate={"score": score_accumulator(model)})`` gives the
+    score in ``paths.totals["score"]`` without storing the paths.
+    """
+    jac = resolve_jacobian(model, jacobian)
+
+    def accumulate(step: Step) -> NDArray[np.float64]:
+        return step_score(model, jac, step.t, step.x, step.u, step.dW, check=step.k == 0)
+
+    return accumulate
+
+
+def linear_policy_jacobian(
+    control_jacobian: Callable[[float, NDArray, NDArray], np.ndarray],
+    features: Callable[[float, NDArray], np.ndarray],
+) -> ThetaJacobian:
+    """J_θF = (∂F/∂u) Φ for a control-affine drift with a linear policy u = Φ(t, x) θ.
+
+    Parameters
+    ----------
+    control_jacobian : callable
+        ``(t, x, u) -> (K, n, p)``, ∂F/∂u (B(x, t) for a control-affine drift).
+    features : callable
+        ``(t, x) -> (K, p, P)``, Φ with u = Φ θ.
+    """
+
+    def jacobian(t, x, u):
+        return np.asarray(control_jacobian(t, x, u)) @ np.asarray(features(t, x))
+
+    return jacobian
+
+
+def casadi_theta_jacobian(fun, theta: NDArray[np.float64]) -> ThetaJacobian:
+    """θ-Jacobian of a drift written with CasADi, by symbolic differentiation.
+
+    Parameters
+    ----------
+    fun : casadi.Function
+        ``fun(t, x, u, theta) -> F`` with x (n,), u (p,) (may be empty, p = 0),
+        theta (P,) and F (n,), scalar t.
+    theta : ndarray, shape (P,)
+        The parameters at which to differentiate.
+
+    Returns
+    -------
+    callable
+        ``(t, x, u) -> (K, n, P)``, evaluated for all K paths in one mapped call.
+    """
+    import casadi as ca
+
+    t_sym = ca.SX.sym("t")
+    x_sym = ca.SX.sym("x", fun.size1_in(1))
+    u_sym = ca.SX.sym("u", fun.size1_in(2))
+    th_sym = ca.SX.sym("theta", fun.size1_in(3))
+    jac = ca.jacobian(fun(t_sym, x_sym, u_sym, th_sym), th_sym)
+    jac_fun = ca.Function("jac_theta", [t_sym, x_sym, u_sym, th_sym], [jac])
+    theta = np.asarray(theta, dtype=float)
+    n, n_params = fun.size1_in(1), fun.size1_in(3)
+    cache: dict[int, object] = {}
+
+    def jacobian(t, x, u):
+        k = x.shape[0]
+        if k not in cache:
+            cache[k] = jac_fun.map(k)
+        uu = np.zeros((k, fun.size1_in(2))) if u is None else u
+        out = cache[k](t, x.T, uu.T, np.repeat(theta[:, None], k, axis=1))
+        # mapped outputs are stacked column-wise: (n, P * K)
+        return np.asarray(out).reshape(n, k, n_params).transpose(1, 0, 2)
+
+    return jacobian
