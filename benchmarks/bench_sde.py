@@ -152,6 +152,22 @@ def paths_nbytes(p: fs.Paths) -> dict[str, int]:
     return out
 
 
+def source_fingerprint() -> str:
+    """sha256 (12 hex digits) of fepg/sde/**/*.py and their newest mtime: the code measured."""
+    import hashlib
+    import pathlib
+
+    root = pathlib.Path(fs.__file__).parent
+    files = sorted(root.rglob("*.py"))
+    digest = hashlib.sha256()
+    for f in files:
+        digest.update(f.relative_to(root).as_posix().encode())
+        digest.update(f.read_bytes())
+    newest = max(f.stat().st_mtime for f in files)
+    stamp = datetime.datetime.fromtimestamp(newest).astimezone().isoformat(timespec="seconds")
+    return f"{digest.hexdigest()[:12]} (newest file {stamp})"
+
+
 def machine_report() -> None:
     print("== environment ==")
     print(f"date            : {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}")
@@ -168,12 +184,14 @@ def machine_report() -> None:
     try:
         blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
         print(f"blas            : {blas.get('name')} {blas.get('version')}")
-    except Exception:  # noqa: BLE001 - purely informational
+    except Exception:  # purely informational
         pass
     print(f"sdeint          : {getattr(sdeint, '__version__', '?')}")
     for var in ENV_VARS:
         print(f"{var:<16}: {os.environ.get(var, '<not set>')}")
     print(f"fepg BLOCK_PATHS: {fs.BLOCK_PATHS}")
+    print(f"fepg/sde source : {source_fingerprint()}")
+    print(f"load average    : {os.getloadavg()}")
     print()
 
 
@@ -218,6 +236,8 @@ def timing_table(k: int, n_steps: int, n_subset: int, repeats: int) -> dict[str,
         print(f"{name:<26}{sec:>10.4f}{sd / sec:>12.1f}x{sec / floor:>11.2f}x")
     print()
     print("targets (fepg additive, full simulate incl. drawing noise):")
+    if (k, n_steps) != (1000, 1000):
+        print("  (the targets are set for K = N = 1000; these sizes are a smoke run only)")
     fa = res["fepg additive"]
     speedup = sd / fa
     print(
@@ -280,57 +300,71 @@ def scaling(ks, ns, k_fixed: int, n_fixed: int, repeats: int) -> None:
 
 
 def profile_fepg(k: int, n_steps: int) -> None:
-    """cProfile of one fepg run and per-operation timings of the Euler step."""
-    print(f"== cProfile, fepg additive, K = {k}, N = {n_steps} ==")
-    prof = cProfile.Profile()
-    prof.enable()
-    run_fepg("additive", k, n_steps)
-    prof.disable()
-    buf = io.StringIO()
-    pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(12)
-    print("\n".join(line for line in buf.getvalue().splitlines() if line.strip())[:4000])
-    print()
-
-    from fepg.sde._noise import draw_noise, root_seed
-
+    """cProfile of fepg (drawing and replaying) and timings of the step's numpy operations."""
     t = grid(n_steps)
-    dt = np.diff(t)
+    recorded = run_fepg("additive", k, n_steps).noise
+
+    def replay(kind):
+        return lambda: simulate(MODELS[kind], X0, t, k, noise=recorded)
+
+    for label, fn in (
+        ("fepg additive, draws noise", lambda: run_fepg("additive", k, n_steps)),
+        ("fepg additive, replay dW", replay("additive")),
+        ("fepg general, replay dW", replay("general")),
+    ):
+        fn()
+        print(f"== cProfile, {label}, K = {k}, N = {n_steps} ==")
+        prof = cProfile.Profile()
+        prof.enable()
+        fn()
+        prof.disable()
+        buf = io.StringIO()
+        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(10)
+        lines = [ln for ln in buf.getvalue().splitlines() if ln.strip()]
+        print("\n".join(lines[2:]))
+        print()
+
+    # The same operations on arrays of the same shapes, outside fepg: what each costs.
     reps = 5
-    root = root_seed(SEED)
-    noise = draw_noise(root, t, 0, k, 3, None)
-    dw = noise.dW
-    scratch = dw.copy()
-    dw_tm = np.ascontiguousarray(dw.transpose(1, 0, 2))
+    rng = np.random.default_rng(SEED)
+    dt = np.diff(t)
+    z = rng.standard_normal((k, n_steps, 3))
+    z_tm = np.ascontiguousarray(z.transpose(1, 0, 2))
     x = np.ones((k, 3))
     xs = np.empty((n_steps + 1, k, 3))
     cg = np.broadcast_to(C, (k, 3, 3))
+    ct = np.ascontiguousarray(C.T)
+    out = np.empty((k, 3))
 
-    def loop(body):
+    def per_step(body):
         return lambda: [body(j) for j in range(n_steps)]
 
     ops = {
-        "_noise.draw_noise (whole chunk)": lambda: draw_noise(root, t, 0, k, 3, None),
-        "  of which standard_normal": lambda: np.random.default_rng(0).standard_normal(dw.shape),
-        "  of which dw *= sqrt(dt)": lambda: scratch.__imul__(np.sqrt(dt)[None, :, None]),
-        "per step x N:": None,
-        "drift: -(x @ AT)": loop(lambda j: drift(0.0, x)),
-        "x + F * dt[j]": loop(lambda j: x + x * dt[j]),
-        "apply_diffusion: dW[:, j] @ C.T": loop(lambda j: dw[:, j] @ C.T),
-        "  same, time-major dW[j] @ C.T": loop(lambda j: dw_tm[j] @ C.T),
-        "  same, precomputed CdW[:, j]": loop(lambda j: x + dw[:, j]),
-        "general: einsum knm,km->kn": loop(lambda j: np.einsum("knm,km->kn", cg, dw[:, j])),
-        "general: broadcast_to (callable)": loop(lambda j: general_diffusion(0.0, x)),
-        "isfinite(add.reduce(x))": loop(lambda j: np.isfinite(np.add.reduce(x, axis=None))),
-        "xs[slot] = x_next": loop(lambda j: xs.__setitem__(j + 1, x)),
-        "whole: precompute dW @ C.T (1 call)": lambda: dw.reshape(-1, 3) @ C.T,
-        "whole: transpose dW to time-major": lambda: np.ascontiguousarray(dw.transpose(1, 0, 2)),
+        "whole arrays (once per chunk):": None,
+        "standard_normal((K, N, 3))": lambda: rng.standard_normal((k, n_steps, 3)),
+        "standard_normal((N, K, 3))": lambda: rng.standard_normal((n_steps, k, 3)),
+        "z *= scalar sqrt(dt)": lambda: z_tm.__imul__(1.0),
+        "z *= sqrt(dt)[None, :, None]": lambda: z.__imul__(np.ones(n_steps)[None, :, None]),
+        "transpose copy (K,N,3)->(N,K,3)": lambda: np.ascontiguousarray(z.transpose(1, 0, 2)),
+        f"per step, summed over N = {n_steps} steps:": None,
+        "python loop, 1 trivial numpy call": per_step(lambda j: dt[j]),
+        "drift: -(x @ AT)": per_step(lambda j: drift(0.0, x)),
+        "F * dt[j]": per_step(lambda j: x * dt[j]),
+        "x + y (new array)": per_step(lambda j: x + x),
+        "np.add(x, y, out=)": per_step(lambda j: np.add(x, x, out=out)),
+        "dW[j] @ C.T, time-major (contig.)": per_step(lambda j: z_tm[j] @ ct),
+        "dW[:, j] @ C.T, path-major (strided)": per_step(lambda j: z[:, j] @ ct),
+        "general: broadcast_to (the callable)": per_step(lambda j: general_diffusion(0.0, x)),
+        "general: einsum knm,km->kn": per_step(lambda j: np.einsum("knm,km->kn", cg, z_tm[j])),
+        "isfinite(add.reduce(x))": per_step(lambda j: np.isfinite(np.add.reduce(x, axis=None))),
+        "xs[j + 1] = x (store)": per_step(lambda j: xs.__setitem__(j + 1, x)),
     }
-    print(f"== per-operation timings, K = {k}, N = {n_steps} (best of {reps}) ==")
+    print(f"== numpy operations of the Euler step, K = {k}, N = {n_steps} (best of {reps}) ==")
     for name, fn in ops.items():
         if fn is None:
             print(name)
             continue
-        print(f"{name:<40}{best_of(fn, reps):>9.4f} s")
+        print(f"  {name:<40}{best_of(fn, reps):>9.4f} s")
     print()
 
 
@@ -338,6 +372,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="small sizes, few repeats (smoke run)")
     ap.add_argument("--profile", action="store_true", help="also profile fepg's loop")
+    ap.add_argument("--no-scaling", action="store_true", help="skip the K and N scaling runs")
     ap.add_argument("--repeats", type=int, default=None, help="best-of repeats (default 7)")
     args = ap.parse_args(argv)
     if args.quick:
@@ -351,9 +386,11 @@ def main(argv=None) -> None:
     check_agreement(n)
     timing_table(k, n, n_subset, repeats)
     memory_per_path(k, n)
-    scaling(ks, ns, k, n, max(2, repeats // 2))
+    if not args.no_scaling:
+        scaling(ks, ns, k, n, max(2, repeats // 2))
     if args.profile:
         profile_fepg(k, n)
+    print(f"load average at the end: {os.getloadavg()}")
 
 
 if __name__ == "__main__":

@@ -180,7 +180,7 @@ def via_point_task(
         Truncate the score at t* (noise after t* cannot affect the cost).
     """
     t = np.arange(round(horizon / dt) + 1) * dt
-    index = int(round(t_star / dt))
+    index = round(t_star / dt)
     if not np.isclose(t[index], t_star):
         raise ValueError(f"t_star={t_star} is not on the grid of step {dt}")
     primitive = PointAttractor(n_basis, tau=horizon, goal=1.0, start=0.0, exploration=exploration)
@@ -237,7 +237,7 @@ def rhythmic_task(
         K per update.
     """
     omega = 2 * np.pi * frequency
-    n = int(round(periods * steps_per_period))
+    n = round(periods * steps_per_period)
     t = np.linspace(0.0, periods / frequency, n + 1)
     primitive = LimitCycle(
         n_basis, tau=1.0 / omega, goal=0.0, start=1.0, amplitude=1.0, exploration=exploration
