@@ -1,8 +1,10 @@
-"""Command line: ``fepg demo`` simulates a Merton jump diffusion and checks it.
+"""Command line: ``fepg demo`` checks a jump diffusion and trains the paper's two tasks.
 
-The demo is the toolkit's smoke run: it simulates K paths of geometric Brownian
-motion with log-normal jumps with the jump-adapted Euler scheme, compares the
-sample mean of x_T with the closed form, and writes a plot and a JSON summary.
+Part one simulates K paths of geometric Brownian motion with log-normal jumps
+with the jump-adapted Euler scheme, compares the sample mean of x_T with the
+closed form, and writes ``demo.png`` and ``summary.json``. Part two trains the
+free-energy paper's via-point and rhythmic tasks with the free-energy gradient
+and writes ``learn.png`` and ``learn.json``.
 """
 
 from __future__ import annotations
@@ -98,15 +100,72 @@ def run_demo(out: Path, n_paths: int, n_steps: int, seed: int) -> dict:
     return summary
 
 
+def run_learning(out: Path, seed: int, via_rollouts: int, rhythmic_rollouts: int) -> dict:
+    """Train the paper's two tasks with the free-energy gradient; write ``learn.png``/``.json``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fepg.gradients import FreeEnergy
+    from fepg.tasks import rhythmic_task, via_point_task
+    from fepg.train import train
+
+    estimator = FreeEnergy(rho=1.0, rho_scale="range")
+    results, fig = {}, plt.figure(figsize=(11, 7))
+    for row, (name, task, budget) in enumerate(
+        [("via_point", via_point_task(), via_rollouts),
+         ("rhythmic", rhythmic_task(), rhythmic_rollouts)]
+    ):  # fmt: skip
+        theta0 = np.zeros(task.n_params)
+        start = time.perf_counter()
+        res = train(estimator, task, theta0, max_rollouts=budget, seed=seed)
+        seconds = time.perf_counter() - start
+        before, after = task.noiseless_paths(theta0), task.noiseless_paths(res.theta)
+        y = task.primitive.y_index.start
+        ax = fig.add_subplot(2, 2, 2 * row + 1)
+        ax.plot(task.t, before.x[0, :, y], "k:", label="θ = 0")
+        ax.plot(task.t, after.x[0, :, y], "C0", label="learned")
+        if name == "via_point":
+            ax.plot([0.3], [0.2], "rx", ms=10, mew=2, label="via point p*")
+        else:
+            ax.plot(task.t, np.cos(2 * np.pi * task.t), "C3--", lw=1, label="cos(ωt)")
+        ax.set(xlabel="t [s]", ylabel="y", title=task.name)
+        ax.legend(fontsize=8)
+        ax = fig.add_subplot(2, 2, 2 * row + 2)
+        ax.semilogy(res.history["rollouts"], res.history["noiseless_cost"], "o-", ms=3)
+        ax.set(xlabel="rollouts (incl. line search)", ylabel="noiseless cost",
+               title=f"{task.name}: learning curve")  # fmt: skip
+        results[name] = {
+            "rollouts": res.rollouts,
+            "updates": len(res.history["update"]),
+            "seconds": round(seconds, 3),
+            "initial_metric": task.noiseless_metric(theta0),
+            "final_metric": task.noiseless_metric(res.theta),
+            "metric": "|y(t*) - p*|" if name == "via_point" else "RMS error, last period",
+        }
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "learn.png", dpi=110)
+    plt.close(fig)
+    (out / "learn.json").write_text(json.dumps(results, indent=2))
+    return results
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``fepg`` command."""
     parser = argparse.ArgumentParser(prog="fepg", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command")
-    demo = sub.add_parser("demo", help="simulate a Merton jump diffusion; write plot and summary")
+    demo = sub.add_parser(
+        "demo", help="jump-diffusion check and the paper's two learning tasks; plots + JSON"
+    )
     demo.add_argument("--out", type=Path, default=Path("fepg-output"), help="output folder")
     demo.add_argument("--paths", type=int, default=20000, help="number of paths K")
     demo.add_argument("--steps", type=int, default=200, help="number of time steps N")
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--via-rollouts", type=int, default=200, help="budget, via-point task")
+    demo.add_argument("--rhythmic-rollouts", type=int, default=600, help="budget, rhythmic task")
+    demo.add_argument("--no-learning", action="store_true", help="only the jump diffusion")
     args = parser.parse_args(argv)
     if args.command is None:
         args = parser.parse_args(["demo", *(argv or [])])
@@ -121,6 +180,10 @@ def main(argv: list[str] | None = None) -> int:
         if ok
         else "WARNING: E[x_T] is more than 4 standard errors from the closed form"
     )
+    if not args.no_learning:
+        learned = run_learning(args.out, args.seed, args.via_rollouts, args.rhythmic_rollouts)
+        print(json.dumps(learned, indent=2))
+        print(f"wrote {args.out / 'learn.png'} and {args.out / 'learn.json'}")
     return 0 if ok else 1
 
 

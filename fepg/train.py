@@ -45,7 +45,7 @@ class FixedStep:
         return {"i": 0.0}
 
     def update(self, state, theta, gradient, cost_at_theta, evaluate):
-        """New θ, state, noiseless evaluations used, step size."""
+        """New θ, state, noiseless evaluations used, step size, cost at new θ (None)."""
         gamma = self.gamma / (1.0 + self.decay * state["i"])
         direction = gradient / max(np.linalg.norm(gradient), 1e-300) if self.normalize else gradient
         return theta - gamma * direction, {"i": state["i"] + 1}, 0, gamma, None
@@ -187,10 +187,20 @@ def train(
         batch = task.rollouts(theta, np.random.SeedSequence(seed, spawn_key=(update,)))
         estimate = estimator(batch.cost, batch.score, batch.cost_grad)
         used += task.n_rollouts
-        theta, state, evals, step_size, new_cost = step.update(
-            state, theta, estimate.gradient, cost_at_theta, task.noiseless_cost
+        evaluations = [0]
+        remaining = np.inf if max_rollouts is None else max_rollouts - used
+
+        def evaluate(candidate, _count=evaluations, _remaining=remaining):
+            # a line search may not exceed the budget: beyond it a trial "costs" inf
+            if _count[0] >= _remaining:
+                return np.inf
+            _count[0] += 1
+            return task.noiseless_cost(candidate)
+
+        theta, state, _, step_size, new_cost = step.update(
+            state, theta, estimate.gradient, cost_at_theta, evaluate
         )
-        used += evals
+        used += evaluations[0]
         cost_at_theta = task.noiseless_cost(theta) if new_cost is None else new_cost
         elapsed += time.perf_counter() - tic
         record = {
