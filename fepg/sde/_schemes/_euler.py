@@ -7,6 +7,18 @@ import numpy as np
 from ._base import Scheme, StepInputs, event_jumps
 
 
+def euler_diffusion_step(model, t, dt, x, u, dw, out=None):
+    """x + F(t, x, u) dt + C(t, x) dw for a batch, written into ``out`` when given."""
+    # (u is None exactly when the drift takes (t, x): simulate checked it)
+    f = model.drift(t, x) if u is None else model.drift(t, x, u)
+    # never modify the user's drift array in place (it may be cached)
+    x_next = np.multiply(f, dt, out=out)
+    x_next += x
+    if dw.shape[1]:  # m = 0: an ODE, nothing to add
+        x_next += model.apply_diffusion(model.diffusion_at(t, x), dw)
+    return x_next
+
+
 class Euler(Scheme):
     """Euler–Maruyama, batched over paths.
 
@@ -23,13 +35,7 @@ class Euler(Scheme):
 
     def step(self, inputs: StepInputs, k, t, dt, x, u, out=None):
         model = inputs.model
-        # (u is None exactly when the drift takes (t, x): simulate checked it)
-        f = model.drift(t, x) if u is None else model.drift(t, x, u)
-        # never modify the user's drift array in place (it may be cached)
-        x_next = np.multiply(f, dt, out=out)
-        x_next += x
-        if inputs.dw.shape[2]:  # m = 0: an ODE, nothing to add
-            x_next += model.apply_diffusion(model.diffusion_at(t, x), inputs.dw[k])
+        x_next = euler_diffusion_step(model, t, dt, x, u, inputs.dw[k], out)
         rows = None if inputs.event_rows is None else inputs.events_in_step(k)
         if rows is not None:
             events = inputs.noise.events

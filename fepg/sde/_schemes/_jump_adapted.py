@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._base import Scheme, StepInputs, event_jumps
+from ._euler import euler_diffusion_step
 
 
 class JumpAdaptedEuler(Scheme):
@@ -35,8 +36,7 @@ class JumpAdaptedEuler(Scheme):
     def step(self, inputs: StepInputs, k, t, dt, x, u, out=None):
         model = inputs.model
         dw = inputs.dw[k]
-        x_next = x + model.drift_at(t, x, u) * dt
-        x_next += model.apply_diffusion(model.diffusion_at(t, x), dw)
+        x_next = euler_diffusion_step(model, t, dt, x, u, dw, out)
         rows = inputs.events_in_step(k)
         if rows is None:
             return x_next
@@ -59,8 +59,7 @@ class JumpAdaptedEuler(Scheme):
         w_prev = np.zeros_like(w[:, 0])
         for r in range(n_rounds + 1):
             h = (times[:, r] - s_prev)[:, None]
-            y = y + model.drift_at(t, y, u_sub) * h
-            y += model.apply_diffusion(model.diffusion_at(t, y), w[:, r] - w_prev)
+            y = euler_diffusion_step(model, t, h, y, u_sub, w[:, r] - w_prev)
             s_prev, w_prev = times[:, r], w[:, r]
             if r < n_rounds:
                 has = table[:, r] >= 0
