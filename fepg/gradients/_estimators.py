@@ -148,9 +148,8 @@ class FreeEnergy:
     rho_scale: Literal["fixed", "range"] = "fixed"
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.rho, (int, float, np.floating)) and np.isfinite(self.rho)) or (
-            self.rho <= 0
-        ):
+        number = isinstance(self.rho, (int, float, np.floating, np.integer))
+        if isinstance(self.rho, bool) or not number or not np.isfinite(self.rho) or self.rho <= 0:
             raise ValueError(f"rho must be a finite number > 0, got {self.rho!r}")
         if self.risk not in ("seeking", "averse"):
             raise ValueError(f"risk must be 'seeking' or 'averse', got {self.risk!r}")

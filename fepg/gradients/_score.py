@@ -45,6 +45,14 @@ def resolve_jacobian(model: JumpDiffusion, jacobian: ThetaJacobian | None) -> Th
     return declared
 
 
+def _constant_pinv(model: JumpDiffusion):
+    """(C, C⁺) for a constant additive C, computed once; None otherwise."""
+    c = model.constant_diffusion
+    if c is None:
+        return None
+    return c, np.linalg.pinv(c)
+
+
 def step_score(
     model: JumpDiffusion,
     jacobian: ThetaJacobian,
@@ -53,7 +61,8 @@ def step_score(
     u: NDArray[np.float64] | None,
     dw: NDArray[np.float64],
     *,
-    check: bool = False,
+    check: bool = True,
+    constant: tuple[NDArray, NDArray] | None = None,
 ) -> NDArray[np.float64]:
     """Score increment (C⁺ J_θF)ᵀ Δw of one step, shape (K, P).
 
@@ -68,18 +77,25 @@ def step_score(
     dw : ndarray, shape (K, m)
     check : bool
         Verify that J_θF lies in the range of C (raises SingularMeasureError).
+    constant : (C, C⁺), optional
+        Precomputed constant noise matrix and pseudo-inverse (additive noise).
     """
     jac = np.asarray(jacobian(t, x, u), dtype=float)
     k, n = x.shape
     if jac.ndim != 3 or jac.shape[:2] != (k, n):
         raise ValueError(f"jacobian must return shape ({k}, {n}, P), got {jac.shape}")
-    c = model.diffusion_matrix(t, x)
-    if c.shape[2] == 0:
+    if constant is not None:
+        c, c_pinv = constant
+    else:
+        c = model.diffusion_matrix(t, x)
+        c_pinv = None
+    if c.shape[-1] == 0:
         raise SingularMeasureError(
             f"{model.name} has no noise (m = 0): the Girsanov score does not exist; "
             "give the model exploration noise"
         )
-    c_pinv = np.linalg.pinv(c)  # (K, m, n)
+    if c_pinv is None:
+        c_pinv = np.linalg.pinv(c)  # (K, m, n)
     proj = c_pinv @ jac  # (K, m, P)
     if check:
         residual = jac - c @ proj
@@ -137,15 +153,20 @@ def girsanov_score(
         raise ValueError("paths must store every time point (simulate with save_at='all')")
     if paths.u is None and model.takes_control:
         raise ValueError("the model takes a control but the paths have no recorded u")
+    if until is not None and (isinstance(until, bool) or not isinstance(until, (int, np.integer))):
+        raise TypeError(f"until must be an int grid index, got {until!r}")
     stop = n_steps if until is None else int(until)
     if not 0 <= stop <= n_steps:
         raise ValueError(f"until must lie in [0, {n_steps}], got {until!r}")
     jac = resolve_jacobian(model, jacobian)
+    constant = _constant_pinv(model)
     increments = []
     for k in range(stop):
         u = None if paths.u is None else paths.u[:, k]
         increments.append(
-            step_score(model, jac, paths.grid[k], paths.x[:, k], u, paths.dW[:, k], check=k == 0)
+            step_score(
+                model, jac, paths.grid[k], paths.x[:, k], u, paths.dW[:, k], constant=constant
+            )
         )
     if not increments:
         p = np.asarray(jac(paths.grid[0], paths.x[:, 0], None)).shape[2]
@@ -163,9 +184,10 @@ def score_accumulator(
     score in ``paths.totals["score"]`` without storing the paths.
     """
     jac = resolve_jacobian(model, jacobian)
+    constant = _constant_pinv(model)
 
     def accumulate(step: Step) -> NDArray[np.float64]:
-        return step_score(model, jac, step.t, step.x, step.u, step.dW, check=step.k == 0)
+        return step_score(model, jac, step.t, step.x, step.u, step.dW, constant=constant)
 
     return accumulate
 
@@ -197,7 +219,8 @@ def casadi_theta_jacobian(fun, theta: NDArray[np.float64]) -> ThetaJacobian:
     ----------
     fun : casadi.Function
         ``fun(t, x, u, theta) -> F`` with x (n,), u (p,) (may be empty, p = 0),
-        theta (P,) and F (n,), scalar t.
+        theta (P,) and F (n,), scalar t. Called with ``u=None`` (no policy) the
+        Jacobian is evaluated at u = 0.
     theta : ndarray, shape (P,)
         The parameters at which to differentiate.
 
@@ -208,13 +231,19 @@ def casadi_theta_jacobian(fun, theta: NDArray[np.float64]) -> ThetaJacobian:
     """
     import casadi as ca
 
+    if not isinstance(fun, ca.Function) or fun.n_in() != 4:
+        raise TypeError("fun must be a casadi.Function of (t, x, u, theta)")
+    theta = np.asarray(theta, dtype=float).ravel()
+    if theta.size != fun.size1_in(3):
+        raise ValueError(
+            f"theta has {theta.size} entries but fun's theta input has {fun.size1_in(3)}"
+        )
     t_sym = ca.SX.sym("t")
     x_sym = ca.SX.sym("x", fun.size1_in(1))
     u_sym = ca.SX.sym("u", fun.size1_in(2))
     th_sym = ca.SX.sym("theta", fun.size1_in(3))
     jac = ca.jacobian(fun(t_sym, x_sym, u_sym, th_sym), th_sym)
     jac_fun = ca.Function("jac_theta", [t_sym, x_sym, u_sym, th_sym], [jac])
-    theta = np.asarray(theta, dtype=float)
     n, n_params = fun.size1_in(1), fun.size1_in(3)
     cache: dict[int, object] = {}
 
