@@ -1,0 +1,39 @@
+"""CasADi models with exact Jacobians: the two-link arm and the RC car (DESIGN.md §6, §8).
+
+Each system is a discrete-time map ``s_{k+1} = T(s_k, u_k, ξ_k; ρ(t_k))`` with
+explicit standard normal noise ξ, and the continuous-time SDE it discretises
+(:meth:`DiscreteSystem.sde`, a :class:`fepg.sde.JumpDiffusion`). CasADi gives
+the exact one-step Jacobians ``A_k = ∂s_{k+1}/∂s_k``, ``B_k = ∂s_{k+1}/∂u_k``
+along any trajectory in one call; :func:`multi_step_jacobians` chains them into
+the ``∂s_{t'}/∂u_t`` of the signed-derivative policy gradient (PGSD paper §IV).
+
+>>> import numpy as np
+>>> from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
+>>> arm = TwoLinkArm()
+>>> ref = joint_reference(arm, LissajousPath(), arm.dt * np.arange(500))  # doctest: +SKIP
+>>> A, B = arm.jacobians(ref.states, arm.inverse_dynamics(ref.q, ref.qd, ref.qdd))  # doctest: +SKIP
+
+This layer imports only :mod:`fepg.sde`.
+"""
+
+from ._arm import ELBOWS, ArmParameters, TwoLinkArm
+from ._car import CarParameters, RCCar
+from ._discrete import INTEGRATORS, DiscreteSystem
+from ._jacobians import multi_step_jacobians
+from ._reference import JointReference, LissajousPath, joint_reference
+from ._track import FigureEightTrack
+
+__all__ = [
+    "ELBOWS",
+    "INTEGRATORS",
+    "ArmParameters",
+    "CarParameters",
+    "DiscreteSystem",
+    "FigureEightTrack",
+    "JointReference",
+    "LissajousPath",
+    "RCCar",
+    "TwoLinkArm",
+    "joint_reference",
+    "multi_step_jacobians",
+]
