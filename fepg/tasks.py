@@ -10,7 +10,7 @@ is the deterministic rollout's cost that line searches and learning curves use.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -63,6 +63,9 @@ class PrimitiveTask:
         ``metric(paths) -> (K,)`` a task-specific error for reports (e.g. the via
         point error); defaults to the state cost.
     name : str
+    settings : dict
+        The factory's arguments (recorded in checkpoints, so that a checkpoint
+        is only resumed with the same task).
     """
 
     primitive: MovementPrimitive
@@ -73,6 +76,7 @@ class PrimitiveTask:
     until: int | None = None
     metric: Callable[[Paths], NDArray[np.float64]] | None = None
     name: str = "task"
+    settings: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, dtype=float)
@@ -103,42 +107,66 @@ class PrimitiveTask:
             raise ValueError("theta contains NaN or inf")
         return arr
 
+    def fingerprint(self) -> dict:
+        """What identifies this task in a checkpoint."""
+        prim = self.primitive
+        return {
+            "name": self.name,
+            "settings": {k: repr(v) for k, v in sorted(self.settings.items())},
+            "primitive": type(prim).__name__,
+            "n_basis": prim.n_basis,
+            "n_dofs": prim.n_dofs,
+            "tau": prim.tau,
+            "goal": prim.goal.tolist(),
+            "start": prim.start.tolist(),
+            "grid": [float(self.t[0]), float(self.t[-1]), int(self.t.size)],
+            "control_weight": self.control_weight,
+            "n_rollouts": self.n_rollouts,
+            "until": self.until,
+        }
+
+    def _state_cost(self, paths: Paths, k: int) -> NDArray[np.float64]:
+        cost = np.asarray(self.state_cost(paths), dtype=float)
+        if cost.shape != (k,):
+            raise ValueError(f"{self.name}: state_cost must return shape ({k},), got {cost.shape}")
+        if not np.all(np.isfinite(cost)):
+            raise ValueError(f"{self.name}: state_cost returned NaN or inf")
+        return cost
+
     def rollouts(self, theta: ArrayLike, seed, n_rollouts: int | None = None) -> Batch:
         """K noisy rollouts at θ with their costs, scores and ∇_θL."""
         theta = self._check_theta(theta)
         k = self.n_rollouts if n_rollouts is None else n_rollouts
         self.primitive.set_params(theta)
         paths = simulate(self.primitive, self.primitive.reset(), self.t, k, seed=seed)
-        cost = np.asarray(self.state_cost(paths), dtype=float)
-        if cost.shape != (k,):
-            raise ValueError(f"{self.name}: state_cost must return shape ({k},), got {cost.shape}")
-        cost = cost + self.control_cost(theta)
+        cost = self._state_cost(paths, k) + self.control_cost(theta)
         score = girsanov_score(self.primitive, paths, until=self.until)
         grad = np.broadcast_to(self.control_weight * self.horizon * theta, score.shape)
         return Batch(cost=cost, score=score, cost_grad=np.array(grad), paths=paths)
 
     def noiseless_paths(self, theta: ArrayLike) -> Paths:
-        """One deterministic rollout at θ (exploration off)."""
+        """One deterministic (Euler, exploration off) rollout at θ, as Paths with K = 1.
+
+        Uses :meth:`MovementPrimitive.deterministic_states` (the same recursion as
+        ``simulate`` without noise, up to round-off, with the phase cached).
+        """
         theta = self._check_theta(theta)
-        saved = self.primitive.exploration
         self.primitive.set_params(theta)
-        try:
-            self.primitive.exploration = None
-            return simulate(self.primitive, self.primitive.reset(), self.t, 1)
-        finally:
-            self.primitive.exploration = saved
+        x = self.primitive.deterministic_states(self.t)[None]
+        return Paths(t=self.t, x=x, u=None, noise=None, grid=self.t, method="euler")
 
     def noiseless_cost(self, theta: ArrayLike) -> float:
         """Cost of the deterministic rollout at θ (state cost + control cost)."""
         theta = self._check_theta(theta)
         paths = self.noiseless_paths(theta)
-        return float(self.state_cost(paths)[0]) + self.control_cost(theta)
+        return float(self._state_cost(paths, 1)[0]) + self.control_cost(theta)
 
     def noiseless_metric(self, theta: ArrayLike) -> float:
         """The task metric of the deterministic rollout at θ."""
         paths = self.noiseless_paths(theta)
-        fn = self.metric or self.state_cost
-        return float(fn(paths)[0])
+        if self.metric is None:
+            return float(self._state_cost(paths, 1)[0])
+        return float(np.asarray(self.metric(paths), dtype=float).ravel()[0])
 
 
 def via_point_task(
@@ -201,7 +229,10 @@ def via_point_task(
         until=index if causal else None,
         metric=via_error,
         name="via point",
-    )
+        settings={"p_star": p_star, "t_star": t_star, "dt": dt, "horizon": horizon,
+                  "n_basis": n_basis, "via_weight": via_weight, "exploration": exploration,
+                  "causal": causal},
+    )  # fmt: skip
 
 
 def rhythmic_task(
@@ -262,4 +293,7 @@ def rhythmic_task(
         n_rollouts,
         metric=rms_last_period,
         name="rhythmic",
-    )
+        settings={"frequency": frequency, "periods": periods,
+                  "steps_per_period": steps_per_period, "n_basis": n_basis,
+                  "exploration": exploration},
+    )  # fmt: skip

@@ -165,11 +165,20 @@ def train(
     """
     if n_updates is None and max_rollouts is None:
         raise ValueError("give n_updates or max_rollouts")
+    for name, value in (("n_updates", n_updates), ("max_rollouts", max_rollouts)):
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0
+        ):
+            raise ValueError(f"{name} must be an int >= 0, got {value!r}")
     step = LineSearch() if step is None else step
+    if not (callable(getattr(step, "init", None)) and callable(getattr(step, "update", None))):
+        raise TypeError(f"step must be a step rule (LineSearch(), FixedStep(γ)), got {step!r}")
+    if not callable(estimator):
+        raise TypeError(f"estimator must be callable (cost, score, cost_grad), got {estimator!r}")
     theta = task._check_theta(theta0).copy()
     config = json.dumps(
         {"estimator": repr(estimator), "step": repr(step), "seed": int(seed),
-         "task": task.name, "n_rollouts": task.n_rollouts}, sort_keys=True
+         "task": task.fingerprint(), "theta0": theta.tolist()}, sort_keys=True
     )  # fmt: skip
     history = {f: [] for f in HISTORY_FIELDS}
     state = step.init()

@@ -301,6 +301,61 @@ class MovementPrimitive(JumpDiffusion):
     def _diffusion(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         return self.noise_matrix(x)
 
+    # -- fast deterministic rollout ---------------------------------------------------
+    def canonical_trajectory(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Euler trajectory of the canonical system on the grid t, shape (N+1, c).
+
+        The canonical system is autonomous and noise-free, so this does not depend
+        on θ, the goal or the transformation system.
+        """
+        c0 = self.canonical_initial_state()
+        out = np.empty((t.size, self.n_canonical))
+        out[0] = c0
+        dt = np.diff(t)
+        for k in range(dt.size):  # c is small; this runs once per grid and setting
+            out[k + 1] = out[k] + self.canonical_drift(out[k : k + 1])[0] * dt[k]
+        return out
+
+    def deterministic_states(self, t: ArrayLike) -> NDArray[np.float64]:
+        """The noise-free Euler rollout from :meth:`reset` on the grid t, shape (N+1, n).
+
+        The same recursion as ``simulate(self, self.reset(), t, 1)`` with exploration
+        off (equal up to round-off), but the phase and its features are computed
+        once per grid and setting (cached) and the forcing for all steps in one
+        product, so that line searches and learning curves are cheap.
+
+        Parameters
+        ----------
+        t : array_like, shape (N+1,)
+            Strictly increasing time grid.
+        """
+        t = np.asarray(t, dtype=float)
+        key = (t.tobytes(), self._canonical_key())
+        cache = getattr(self, "_phase_cache", None)
+        if cache is None or cache[0] != key:
+            canonical = self.canonical_trajectory(t)
+            cache = (key, canonical, self.features(canonical))
+            self._phase_cache = cache
+        _, canonical, phi = cache
+        forcing = (phi[:-1] @ self._theta.T) * self.forcing_scale()  # (N, D)
+        x0 = self.reset()
+        h = (np.diff(t) / self._tau).tolist()
+        az, azbz = self.alpha_z, self.alpha_z * self.beta_z
+        zs, ys = np.empty((t.size, self.n_dofs)), np.empty((t.size, self.n_dofs))
+        for d in range(self.n_dofs):  # plain floats: a 2-state recursion per DOF
+            z, y, g = float(x0[self.z_index][d]), float(x0[self.y_index][d]), self._goal[d]
+            zd, yd, f = [z], [y], forcing[:, d].tolist()
+            for hk, fk in zip(h, f, strict=True):
+                z, y = z + hk * (azbz * (g - y) - az * z + fk), y + hk * z
+                zd.append(z)
+                yd.append(y)
+            zs[:, d], ys[:, d] = zd, yd
+        return np.concatenate([canonical, zs, ys], axis=1)
+
+    def _canonical_key(self) -> tuple:
+        """What the canonical trajectory depends on (for the cache)."""
+        return (self._tau,)
+
     # -- convenience ----------------------------------------------------------------
     def reset(self, y0: ArrayLike | None = None, dy0: ArrayLike | None = None) -> NDArray:
         """Initial state s₀, shape (n,); ``y0`` (if given) becomes the new start.

@@ -105,6 +105,9 @@ class LimitCycle(MovementPrimitive):
             raise ValueError(f"v0 must be a finite array of shape (2,) or None, got {value!r}")
         self._v0 = arr.copy()
 
+    def _canonical_key(self) -> tuple:
+        return (self._tau, self.mu, self._amplitude, self.v0.tobytes())
+
     def forcing_scale(self) -> NDArray[np.float64]:
         """a_d = r for every DOF."""
         return np.full(self.n_dofs, self._amplitude)

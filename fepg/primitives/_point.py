@@ -112,6 +112,9 @@ class PointAttractor(MovementPrimitive):
         """τ ẋ = −α x."""
         return -self.alpha * xc / self._tau
 
+    def _canonical_key(self) -> tuple:
+        return (self._tau, self.alpha)
+
     def canonical_matrix(self):
         """The canonical system is linear: M = [[−α/τ]]."""
         return np.array([[-self.alpha / self._tau]])
