@@ -60,11 +60,10 @@ import io
 import os
 import platform
 import pstats
-import subprocess
-import time
 from collections.abc import Callable
 
 import numpy as np
+from _common import best_of_interleaved, cpu_model, source_fingerprint
 
 from fepg.primitives import ALPHA_ONE_PERCENT, PointAttractor, gaussian_features
 
@@ -178,57 +177,15 @@ def load_pydmps() -> Peer | None:
 
 
 # -- helpers ---------------------------------------------------------------------
-def best_of_interleaved(cases: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Best wall time of each case over ``repeats`` round-robin rounds (after a warm-up).
-
-    Interleaving makes slow phases of a shared machine hit every case alike.
-    """
-    for fn in cases.values():
-        fn()
-    best = dict.fromkeys(cases, np.inf)
-    for _ in range(repeats):
-        for name, fn in cases.items():
-            t0 = time.perf_counter()
-            fn()
-            best[name] = min(best[name], time.perf_counter() - t0)
-    return best
-
-
-def source_fingerprint() -> str:
-    """sha256 (12 hex digits) of fepg/sde and fepg/primitives, and their newest mtime."""
-    import hashlib
-    import pathlib
-
-    import fepg
-
-    root = pathlib.Path(fepg.__file__).parent
-    files = sorted(
-        [*root.joinpath("sde").rglob("*.py"), *root.joinpath("primitives").rglob("*.py")]
-    )
-    digest = hashlib.sha256()
-    for f in files:
-        digest.update(f.relative_to(root).as_posix().encode())
-        digest.update(f.read_bytes())
-    newest = max(f.stat().st_mtime for f in files)
-    stamp = datetime.datetime.fromtimestamp(newest).astimezone().isoformat(timespec="seconds")
-    return f"{digest.hexdigest()[:12]} (newest file {stamp})"
 
 
 def machine_report(peers: list[Peer]) -> None:
     print("== environment ==")
     print(f"date            : {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}")
-    cpu = platform.processor() or "?"
-    try:
-        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
-        for line in lscpu.splitlines():
-            if line.startswith("Model name:"):
-                cpu = line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    print(f"cpu             : {cpu}, os.cpu_count() = {os.cpu_count()}")
+    print(f"cpu             : {cpu_model()}, os.cpu_count() = {os.cpu_count()}")
     print(f"python / numpy  : {platform.python_version()} / {np.__version__}")
     print(f"fepg            : {importlib.metadata.version('fepg')}")
-    print(f"fepg source     : sde + primitives {source_fingerprint()}")
+    print(f"fepg source     : sde + primitives {source_fingerprint('sde', 'primitives')}")
     for peer in peers:
         print(f"{peer.name.split()[0]:<16}: {peer.version}")
     print(f"load average    : {os.getloadavg()}")

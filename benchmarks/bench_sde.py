@@ -30,12 +30,11 @@ import io
 import os
 import platform
 import pstats
-import subprocess
-import time
 from collections.abc import Callable
 
 import numpy as np
 import sdeint
+from _common import best_of, best_of_interleaved, cpu_model, source_fingerprint
 
 import fepg.sde as fs
 from fepg.sde import JumpDiffusion, simulate
@@ -102,32 +101,6 @@ def run_sdeint(dw: np.ndarray, t: np.ndarray) -> list[np.ndarray]:
 
 
 # -- helpers ---------------------------------------------------------------------
-def best_of(fn: Callable[[], object], repeats: int) -> float:
-    """Best wall time of ``repeats`` calls (after one untimed warm-up call)."""
-    fn()
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def best_of_interleaved(cases: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """Best wall time of each case over ``repeats`` round-robin rounds (after a warm-up).
-
-    Interleaving makes slow phases of a shared or throttled machine hit every
-    case alike, so the ratios are steadier than timing one case after another.
-    """
-    for fn in cases.values():
-        fn()
-    best = dict.fromkeys(cases, np.inf)
-    for _ in range(repeats):
-        for name, fn in cases.items():
-            t0 = time.perf_counter()
-            fn()
-            best[name] = min(best[name], time.perf_counter() - t0)
-    return best
 
 
 def fit_exponent(sizes, times) -> float:
@@ -152,34 +125,10 @@ def paths_nbytes(p: fs.Paths) -> dict[str, int]:
     return out
 
 
-def source_fingerprint() -> str:
-    """sha256 (12 hex digits) of fepg/sde/**/*.py and their newest mtime: the code measured."""
-    import hashlib
-    import pathlib
-
-    root = pathlib.Path(fs.__file__).parent
-    files = sorted(root.rglob("*.py"))
-    digest = hashlib.sha256()
-    for f in files:
-        digest.update(f.relative_to(root).as_posix().encode())
-        digest.update(f.read_bytes())
-    newest = max(f.stat().st_mtime for f in files)
-    stamp = datetime.datetime.fromtimestamp(newest).astimezone().isoformat(timespec="seconds")
-    return f"{digest.hexdigest()[:12]} (newest file {stamp})"
-
-
 def machine_report() -> None:
     print("== environment ==")
     print(f"date            : {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}")
-    cpu = platform.processor() or "?"
-    try:
-        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=False).stdout
-        for line in lscpu.splitlines():
-            if line.startswith("Model name:"):
-                cpu = line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    print(f"cpu             : {cpu}, os.cpu_count() = {os.cpu_count()}")
+    print(f"cpu             : {cpu_model()}, os.cpu_count() = {os.cpu_count()}")
     print(f"python / numpy  : {platform.python_version()} / {np.__version__}")
     try:
         blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
@@ -190,7 +139,7 @@ def machine_report() -> None:
     for var in ENV_VARS:
         print(f"{var:<16}: {os.environ.get(var, '<not set>')}")
     print(f"fepg BLOCK_PATHS: {fs.BLOCK_PATHS}")
-    print(f"fepg/sde source : {source_fingerprint()}")
+    print(f"fepg/sde source : {source_fingerprint('sde')}")
     print(f"load average    : {os.getloadavg()}")
     print()
 

@@ -36,19 +36,17 @@ from __future__ import annotations
 import argparse
 import cProfile
 import datetime
-import hashlib
 import io
 import os
-import pathlib
 import platform
 import pstats
 import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+from _common import source_fingerprint
 from scipy.special import logsumexp
 
-import fepg
 from fepg.gradients import FreeEnergy, LikelihoodRatio
 from fepg.tasks import via_point_task
 from fepg.train import FixedStep, LineSearch, train
@@ -357,17 +355,6 @@ def profile_fepg(budget):
 
 
 # -- environment ------------------------------------------------------------------------------
-def source_fingerprint() -> str:
-    """sha256 (12 hex digits) of fepg/**/*.py and the newest mtime: the code measured."""
-    root = pathlib.Path(fepg.__file__).parent
-    files = sorted(root.rglob("*.py"))
-    digest = hashlib.sha256()
-    for f in files:
-        digest.update(f.relative_to(root).as_posix().encode())
-        digest.update(f.read_bytes())
-    newest = max(f.stat().st_mtime for f in files)
-    stamp = datetime.datetime.fromtimestamp(newest).astimezone().isoformat(timespec="seconds")
-    return f"{digest.hexdigest()[:12]} (newest file {stamp})"
 
 
 def environment() -> None:
