@@ -6,8 +6,13 @@
 - :class:`LikelihoodRatio` / :func:`likelihood_ratio`: ∇E[L] with baselines.
 - :class:`FreeEnergy` / :func:`free_energy`: risk-sensitive ∇ξ with log-sum-exp
   weights, score centring, ρ normalised by the cost range, ESS.
+- Policy Gradient with the Signed Derivative (DESIGN.md §6): :func:`validate_sign_matrix`,
+  :func:`control_gradients`, :class:`SignedDerivative`, :class:`ModelGradient` (the true
+  gradient from exact Jacobians), :class:`ArmFeatures`, :func:`run_online`,
+  :func:`run_episodic`.
 """
 
+from ._arm_features import ARM_TERMS, ArmFeatures
 from ._estimators import (
     FreeEnergy,
     GradientEstimate,
@@ -15,6 +20,7 @@ from ._estimators import (
     free_energy,
     likelihood_ratio,
 )
+from ._pgsd_loops import LearningRecord, rollout_policy, run_episodic, run_online
 from ._score import (
     SingularMeasureError,
     casadi_theta_jacobian,
@@ -23,17 +29,47 @@ from ._score import (
     score_accumulator,
     step_score,
 )
+from ._signed import (
+    ModelGradient,
+    SignedDerivative,
+    SignValidation,
+    apply_mask,
+    check_mask,
+    check_sign_matrix,
+    control_gradients,
+    dominant_sign_matrix,
+    policy_gradient,
+    step_costs,
+    validate_sign_matrix,
+)
 
 __all__ = [
+    "ARM_TERMS",
+    "ArmFeatures",
     "FreeEnergy",
     "GradientEstimate",
+    "LearningRecord",
     "LikelihoodRatio",
+    "ModelGradient",
+    "SignValidation",
+    "SignedDerivative",
     "SingularMeasureError",
+    "apply_mask",
     "casadi_theta_jacobian",
+    "check_mask",
+    "check_sign_matrix",
+    "control_gradients",
+    "dominant_sign_matrix",
     "free_energy",
     "girsanov_score",
     "likelihood_ratio",
     "linear_policy_jacobian",
+    "policy_gradient",
+    "rollout_policy",
+    "run_episodic",
+    "run_online",
     "score_accumulator",
+    "step_costs",
     "step_score",
+    "validate_sign_matrix",
 ]

@@ -20,6 +20,7 @@ from ._arm import ELBOWS, ArmParameters, TwoLinkArm
 from ._car import CarParameters, RCCar
 from ._discrete import INTEGRATORS, DiscreteSystem
 from ._jacobians import multi_step_jacobians
+from ._lqr import TrackingLQR, closed_loop_rollout, riccati_gains, tracking_lqr
 from ._reference import JointReference, LissajousPath, joint_reference
 from ._track import FigureEightTrack
 
@@ -33,7 +34,11 @@ __all__ = [
     "JointReference",
     "LissajousPath",
     "RCCar",
+    "TrackingLQR",
     "TwoLinkArm",
+    "closed_loop_rollout",
     "joint_reference",
     "multi_step_jacobians",
+    "riccati_gains",
+    "tracking_lqr",
 ]

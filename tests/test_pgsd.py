@@ -1,0 +1,432 @@
+"""PGSD (DESIGN.md §6): sign-matrix validation, signed vs true gradients, the arm, TV-LQR.
+
+Measured on the default arm along its default reference (one 4 s lap, dt =
+0.008 s, H = 5, S = each joint's angle and velocity rows to its own torque):
+ε = max ‖E‖₂ ≈ 3.5, median ‖E‖₂ ≈ 1.38, dominant-sign fraction ≈ 0.79 (1.0 on
+the q2, q̇2 rows, ≈ 0.58 on the q1, q̇1 rows). One lap of online PGSD on common
+noise: tracking cost per step ≈ 13e-4 against the PD start's ≈ 23e-4; the
+learned θ, frozen, ≈ 7e-4 against PD's ≈ 33e-4 on a fresh lap; TV-LQR ≈ 3.7e-4.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from fepg.gradients import (
+    ArmFeatures,
+    ModelGradient,
+    SignedDerivative,
+    apply_mask,
+    check_sign_matrix,
+    control_gradients,
+    dominant_sign_matrix,
+    policy_gradient,
+    rollout_policy,
+    run_episodic,
+    run_online,
+    step_costs,
+    validate_sign_matrix,
+)
+from fepg.systems import (
+    LissajousPath,
+    TwoLinkArm,
+    closed_loop_rollout,
+    joint_reference,
+    multi_step_jacobians,
+    riccati_gains,
+    tracking_lqr,
+)
+
+S_ARM = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+"""Each joint's angle and velocity are driven by its own torque, with + sign."""
+Q_ARM = np.array([1.0, 1.0, 0.01, 0.01])
+R_ARM = np.zeros(2)
+LAP = 500
+
+
+@pytest.fixture(scope="module")
+def arm_setup():
+    arm = TwoLinkArm()
+    ref = joint_reference(arm, LissajousPath(), arm.dt * np.arange(LAP + 1))
+    ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)
+    feat = ArmFeatures(q=ref.q[:LAP], qd=ref.qd[:LAP], qdd=ref.qdd[:LAP], dt=arm.dt)
+    return arm, ref, ff, feat, feat.pd_theta(ff[:LAP])
+
+
+class LinearSystem:
+    """``s_{k+1} = s_k + B u_k + σ √dt ξ_k`` with B = D S: Jacobians exactly D S at every h."""
+
+    def __init__(self, b, sigma=0.05, dt=0.1):
+        self.b = np.asarray(b, dtype=float)
+        self.n_states, self.n_controls = self.b.shape
+        self.n_noise = self.n_states
+        self.sigma, self.dt = sigma, dt
+
+    def step(self, s, u, xi=None, t=0.0):
+        xi = np.zeros(self.n_noise) if xi is None else np.asarray(xi).reshape(self.n_noise)
+        return s + self.b @ u + self.sigma * np.sqrt(self.dt) * xi
+
+    def jacobians(self, states, controls, xi=None, t=0.0):
+        k = np.shape(states)[0]
+        return np.tile(np.eye(self.n_states), (k, 1, 1)), np.tile(self.b, (k, 1, 1))
+
+
+class SetpointFeatures:
+    """φ(s, t) = (s* − s, 1) for a constant target s*."""
+
+    def __init__(self, target):
+        self.target = np.asarray(target, dtype=float)
+
+    def targets(self, t):
+        t = np.asarray(t, dtype=float)
+        return np.broadcast_to(self.target, (*t.shape, self.target.size)).copy()
+
+    def __call__(self, s, t):
+        return np.append(self.target - s, 1.0)
+
+    def state_jacobian(self):
+        return np.vstack([-np.eye(self.target.size), np.zeros((1, self.target.size))])
+
+
+def brute_control_gradients(states, controls, targets, sens, Q, R, H):
+    """The formula of Algorithm 1 as a double loop."""
+    n_steps = controls.shape[0]
+    out = controls @ R.T
+    for t in range(n_steps):
+        for tp in range(t + 1, min(t + H, n_steps) + 1):
+            m = sens if sens.ndim == 2 else sens[t, tp - t - 1]
+            out[t] += m.T @ Q @ (states[tp] - targets[tp])
+    return out
+
+
+# == sign-matrix validation ==================================================================
+def test_validation_recovers_known_D_and_epsilon():
+    rng = np.random.default_rng(0)
+    n_steps, h, n, m = 40, 5, 4, 2
+    sign = np.array([[1, 0], [0, -1], [-1, 0], [0, 1.0]])
+    d = np.array([0.3, 2.0, 0.01, 5.0])
+    err = 0.1 * rng.normal(size=(n_steps, h, n, m))
+    # make each row's error orthogonal to S_i on average, so the LS scale is exactly d
+    proj = np.einsum("thij,ij->thi", err, sign).mean((0, 1))
+    err -= proj[None, None, :, None] * sign
+    jac = d[:, None] * (sign + err)
+    v = validate_sign_matrix(jac, sign)
+    np.testing.assert_allclose(v.scale, d, rtol=1e-12)
+    np.testing.assert_allclose(v.error, err, atol=1e-12)
+    want = np.linalg.norm(err, ord=2, axis=(-2, -1))
+    assert v.epsilon == pytest.approx(want.max(), rel=1e-12)
+    assert v.median == pytest.approx(np.median(want), rel=1e-12)
+    assert v.sign_fraction == 1.0  # |E| << 1: S's entry stays dominant
+    np.testing.assert_array_equal(dominant_sign_matrix(jac), sign)
+    # NaN entries (beyond the end of a trajectory) are ignored
+    jac_nan = jac.copy()
+    jac_nan[-1, 1:] = np.nan
+    v2 = validate_sign_matrix(jac_nan, sign)
+    assert np.isnan(v2.norms[-1, 1:]).all() and np.isfinite(v2.epsilon)
+    # per-horizon scales: exact when the scale depends on h
+    growth = np.arange(1, h + 1)[None, :, None, None]
+    vh = validate_sign_matrix(jac * growth, sign, per_horizon=True)
+    assert vh.scale.shape == (h, n)
+    np.testing.assert_allclose(vh.scale, d * growth[0, :, :, 0], rtol=0.05)
+    assert vh.epsilon < 1.5 * v.epsilon < validate_sign_matrix(jac * growth, sign).epsilon
+
+
+def test_wrong_sign_is_reported():
+    jac = np.tile(np.array([[-2.0, 0.1], [0.0, 1.0]]), (10, 3, 1, 1))
+    v = validate_sign_matrix(jac, np.eye(2))
+    assert v.row_fraction[0] == 0.0 and v.row_fraction[1] == 1.0
+    assert v.scale[0] == pytest.approx(1e-12)  # clipped: the fitted d_0 is negative
+    assert v.epsilon > 1e6
+
+
+def test_arm_sign_matrix_along_the_reference(arm_setup):
+    """ε and the dominant-sign fraction of S_ARM on the arm's exact Jacobians.
+
+    Each joint's velocity row is dominated by its own torque for q̇2 (M⁻¹ row 2:
+    (−M12, M11), M11 > |M12|) but for q̇1 the entries M22 and −M12 of M⁻¹'s first
+    row are nearly equal on this path (q2 in [1.29, 2.32] rad), so the q1, q̇1
+    rows are a near tie: S_ARM gets them right about 58 % of the time. The
+    majority-vote sign matrix is still S_ARM.
+    """
+    arm, ref, ff, _, _ = arm_setup
+    a, b = arm.jacobians(ref.states[:-1], ff[:-1])
+    jac = multi_step_jacobians(a, b, 5)
+    v = validate_sign_matrix(jac, S_ARM)
+    vh = validate_sign_matrix(jac, S_ARM, per_horizon=True)
+    print(
+        f"\narm, H = 5: eps = {v.epsilon:.3f}, median |E| = {v.median:.3f}, "
+        f"sign fraction = {v.sign_fraction:.3f}, per row = {np.round(v.row_fraction, 3)}, "
+        f"D = {v.scale}; per-horizon D: eps = {vh.epsilon:.3f}, median = {vh.median:.3f}"
+    )
+    np.testing.assert_array_equal(dominant_sign_matrix(jac), S_ARM)
+    assert v.sign_fraction > 0.75
+    assert np.all(v.row_fraction[[1, 3]] == 1.0)
+    assert np.all(v.row_fraction[[0, 2]] > 0.5)
+    assert np.all(v.scale > 1e-6)  # every fitted D entry is positive: the signs are right
+    assert vh.epsilon < v.epsilon
+
+
+# == gradients ============================================================================
+def random_window(rng, n_steps=12, n=4, m=2, d=3):
+    states = rng.normal(size=(n_steps + 1, n))
+    controls = rng.normal(size=(n_steps, m))
+    targets = rng.normal(size=(n_steps + 1, n))
+    feats = rng.normal(size=(n_steps, d))
+    return states, controls, targets, feats
+
+
+@pytest.mark.parametrize("horizon", [1, 3, 5, 20])
+def test_control_gradients_match_the_formula(horizon):
+    rng = np.random.default_rng(1)
+    states, controls, targets, _ = random_window(rng)
+    q = np.diag(rng.uniform(0.5, 2, 4))
+    r = np.diag(rng.uniform(0.1, 1, 2))
+    jac = rng.normal(size=(12, max(horizon, 1), 4, 2))
+    for sens in (S_ARM, jac):
+        got = control_gradients(states, controls, targets, sens, q, r, horizon)
+        want = brute_control_gradients(states, controls, targets, sens, q, r, horizon)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    # Jacobians all equal to S reproduce PGSD exactly
+    tiled = np.broadcast_to(S_ARM, (12, horizon, 4, 2))
+    np.testing.assert_allclose(
+        control_gradients(states, controls, targets, tiled, q, r, horizon),
+        control_gradients(states, controls, targets, S_ARM, q, r, horizon),
+        rtol=1e-12,
+    )
+
+
+def test_true_gradient_is_the_derivative_of_the_cost(arm_setup):
+    """With exact open-loop Jacobians and H >= T the formula is ∂(Σ_{t'>=1} C_{t'})/∂u_t."""
+    arm, ref, ff, _, _ = arm_setup
+    n_steps = 8
+    rng = np.random.default_rng(2)
+    s0 = ref.states[0]
+    u = ff[:n_steps] + rng.normal(0, 2, (n_steps, 2))
+    xi = rng.normal(size=(n_steps, 2))
+    q, r = np.diag(Q_ARM), np.diag([1e-3, 2e-3])
+    targets = ref.states[: n_steps + 1]
+
+    def cost(controls):
+        x = arm.rollout(s0, controls, xi)
+        e = x[1:] - targets[1:]
+        return np.einsum("ti,ij,tj->", e, q, e) + np.einsum("ti,ij,tj->", controls, r, controls)
+
+    x = arm.rollout(s0, u, xi)
+    a, b = arm.jacobians(x[:-1], u, xi)
+    jac = multi_step_jacobians(a, b, n_steps)
+    got = 2 * control_gradients(x, u, targets, jac, q, r, n_steps)  # C is quadratic: factor 2
+    fd = np.zeros_like(u)
+    eps = 1e-5
+    for t in range(n_steps):
+        for j in range(2):
+            du = np.zeros_like(u)
+            du[t, j] = eps
+            fd[t, j] = (cost(u + du) - cost(u - du)) / (2 * eps)
+    np.testing.assert_allclose(got, fd, rtol=1e-5, atol=1e-9)
+
+
+def test_estimators_and_policy_gradient():
+    rng = np.random.default_rng(3)
+    states, controls, targets, feats = random_window(rng, n_steps=5)
+    q, r = np.eye(4), 0.1 * np.eye(2)
+    g = control_gradients(states, controls, targets, S_ARM, q, r, 5)
+    want = sum(np.outer(feats[t], g[t]) for t in range(5)) / 5
+    np.testing.assert_allclose(policy_gradient(feats, g, 5), want, rtol=1e-12)
+    est = SignedDerivative(S_ARM, q, r, 5)(states, controls, targets, feats)
+    np.testing.assert_allclose(est.gradient, want.ravel(), rtol=1e-12)
+    np.testing.assert_allclose(est.per_sample.sum(0), est.gradient, rtol=1e-12)
+    assert est.value == pytest.approx(step_costs(states[:-1], controls, targets[:-1], q, r).sum())
+    tiled = np.broadcast_to(S_ARM, (5, 5, 4, 2))
+    model = ModelGradient(q, r, 5)(states, controls, targets, feats, tiled)
+    np.testing.assert_allclose(model.gradient, est.gradient, rtol=1e-12)
+
+
+def test_signed_and_true_gradients_agree_on_a_DS_system():
+    """Jacobians exactly D S: PGSD is the true gradient of the cost with Q D⁻¹ for Q.
+
+    (``Sᵀ Q e = Jᵀ D⁻¹ Q e``: the true gradient equals PGSD run with ``D Q``.)
+    """
+    d = np.array([0.5, 2.0])
+    sign = np.array([[0.0, 1.0], [-1.0, 0.0]])
+    system = LinearSystem(0.2 * d[:, None] * sign)
+    feat = SetpointFeatures([1.0, -0.5])
+    q, r = np.diag([1.0, 2.0]), 0.01 * np.eye(2)
+    h, n_steps, z = 4, 30, np.zeros(2)
+    theta0 = np.zeros((3, 2))
+    states, controls, phis, _ = rollout_policy(system, feat, theta0, n_steps, seed=0, s0=z)
+    targets = feat.targets(system.dt * np.arange(n_steps + 1))
+    jac = np.broadcast_to(0.2 * d[:, None] * sign, (n_steps, h, 2, 2))
+    g_sd = SignedDerivative(sign, q, r, h)(states, controls, targets, phis).gradient
+    g_true = ModelGradient(q, r, h)(states, controls, targets, phis, jac).gradient
+    g_dq = SignedDerivative(sign, 0.2 * np.diag(d) @ q, r, h)(states, controls, targets, phis)
+    np.testing.assert_allclose(g_true, g_dq.gradient, rtol=1e-12, atol=1e-14)
+    cos = g_sd @ g_true / (np.linalg.norm(g_sd) * np.linalg.norm(g_true))
+    assert cos > 0.5, cos
+    base_states, base_controls, _, _ = rollout_policy(system, feat, theta0, 200, seed=1, s0=z)
+    base = step_costs(base_states[:-1], base_controls, targets[:1], q, r).mean()
+    for est in (SignedDerivative(sign, q, r, h), ModelGradient(q, r, h, closed_loop=False)):
+        rec = run_episodic(
+            system, feat, theta0, est, step_size=0.01, n_episodes=15, n_steps=n_steps, seed=1, s0=z
+        )
+        assert rec.costs[-1] < 0.3 * rec.costs[0], (type(est).__name__, rec.costs)
+        online = run_online(system, feat, theta0, est, step_size=0.03, n_steps=200, seed=1, s0=z)
+        assert online.costs.mean() < 0.3 * base
+        assert online.costs[-50:].mean() < 0.01 * base
+
+
+# == the arm: online PGSD vs PD vs TV-LQR =====================================================
+def test_online_pgsd_beats_pd_and_lqr_beats_both(arm_setup):
+    arm, ref, ff, feat, theta_pd = arm_setup
+    assert theta_pd.shape == (7, 2) and np.abs(theta_pd).max() < 10  # 14 parameters, O(1)
+    targets = ref.states[:-1]
+
+    def tracking(states, controls):
+        return step_costs(states[:-1], controls, targets, Q_ARM, R_ARM).mean()
+
+    seed, fresh = 1, 101
+    pd_online = tracking(*rollout_policy(arm, feat, theta_pd, LAP, seed=seed)[:2])
+    est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
+    rec = run_online(arm, feat, theta_pd, est, step_size=0.2, n_steps=LAP, seed=seed)
+    pgsd_online = rec.tracking.mean()
+    pd_fresh = tracking(*rollout_policy(arm, feat, theta_pd, LAP, seed=fresh)[:2])
+    pgsd_fresh = tracking(*rollout_policy(arm, feat, rec.theta, LAP, seed=fresh)[:2])
+    lqr = tracking_lqr(arm, ref.states, ff[:-1], Q_ARM, np.full(2, 1e-6))
+    lqr_fresh = tracking(*closed_loop_rollout(arm, lqr, ref.states[0], LAP, seed=fresh))
+    lqr_same = tracking(*closed_loop_rollout(arm, lqr, ref.states[0], LAP, seed=seed))
+    print(
+        f"\ntracking cost per step (x1e-4), one lap: online PD {pd_online * 1e4:.2f}, "
+        f"online PGSD {pgsd_online * 1e4:.2f}, LQR {lqr_same * 1e4:.2f}; fresh noise: "
+        f"PD {pd_fresh * 1e4:.2f}, learned θ {pgsd_fresh * 1e4:.2f}, LQR {lqr_fresh * 1e4:.2f}"
+    )
+    assert pgsd_online < 0.75 * pd_online
+    assert pgsd_fresh < 0.5 * pd_fresh
+    assert lqr_same < pd_online and lqr_fresh < pd_fresh
+    assert lqr_fresh < pgsd_fresh  # the model-based lower bound
+
+
+def test_episodic_pgsd_on_the_arm(arm_setup):
+    """8 episodes of one lap, one update each; the learned θ roughly halves PD's cost."""
+    arm, ref, _, feat, theta_pd = arm_setup
+    est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
+    rec = run_episodic(arm, feat, theta_pd, est, step_size=0.01, n_episodes=8, n_steps=LAP, seed=3)
+    assert rec.costs.shape == (8,) and rec.thetas.shape == (9, 7, 2)
+
+    def fresh(theta):
+        states, controls, _, _ = rollout_policy(arm, feat, theta, LAP, seed=203)
+        return step_costs(states[:-1], controls, ref.states[:-1], Q_ARM, R_ARM).mean()
+
+    pd, learned = fresh(theta_pd), fresh(rec.theta)
+    print(f"\nepisodic PGSD, fresh noise (x1e-4): PD {pd * 1e4:.2f}, learned θ {learned * 1e4:.2f}")
+    assert learned < 0.7 * pd
+
+
+def test_online_true_gradient_on_the_arm(arm_setup):
+    arm, ref, _, feat, theta_pd = arm_setup
+    n_steps = 250
+    pd = step_costs(
+        *(lambda x: (x[0][:-1], x[1]))(rollout_policy(arm, feat, theta_pd, n_steps, seed=4)),
+        ref.states[:n_steps],
+        Q_ARM,
+        R_ARM,
+    ).mean()
+    est = ModelGradient(Q_ARM, R_ARM, 5)
+    rec = run_online(arm, feat, theta_pd, est, step_size=300.0, n_steps=n_steps, seed=4)
+    assert rec.tracking.mean() < 0.8 * pd
+
+
+def test_masks_keep_entries_at_zero(arm_setup):
+    arm, _, _, feat, theta_pd = arm_setup
+    mask = np.ones((7, 2), bool)
+    mask[[0, 1, 2, 3], [1, 0, 1, 0]] = False  # no cross-joint gains
+    mask[6] = False  # no bias
+    est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
+    rec = run_online(arm, feat, theta_pd, est, step_size=0.2, n_steps=60, seed=0, mask=mask)
+    assert np.all(rec.thetas[:, ~mask] == 0.0)
+    assert np.any(rec.thetas[-1][mask] != rec.thetas[0][mask])
+    g = policy_gradient(np.ones((3, 7)), np.ones((3, 2)), 5, mask)
+    assert np.all(g[~mask] == 0.0) and np.all(g[mask] == 0.6)
+    assert np.all(apply_mask(np.ones((7, 2)), mask)[~mask] == 0.0)
+
+
+# == TV-LQR ====================================================================================
+def test_riccati_converges_to_the_dare():
+    rng = np.random.default_rng(5)
+    a = np.eye(3) + 0.1 * rng.normal(size=(3, 3))
+    b = rng.normal(size=(3, 2))
+    q, r = np.diag([1.0, 2.0, 3.0]), np.diag([0.5, 1.0])
+    k, p = riccati_gains(np.tile(a, (400, 1, 1)), np.tile(b, (400, 1, 1)), q, r)
+    p_inf = solve_discrete_are(a, b, q, r)
+    np.testing.assert_allclose(p[0], p_inf, rtol=1e-8)
+    k_inf = np.linalg.solve(r + b.T @ p_inf @ b, b.T @ p_inf @ a)
+    np.testing.assert_allclose(k[0], k_inf, rtol=1e-8)
+
+
+# == bad input ===================================================================================
+def test_bad_sign_matrices():
+    with pytest.raises(ValueError, match="2-d"):
+        check_sign_matrix(np.ones(4))
+    with pytest.raises(ValueError, match="shape"):
+        check_sign_matrix(S_ARM, 3, 2)
+    with pytest.raises(ValueError, match="only -1, 0"):
+        check_sign_matrix(2 * S_ARM)
+    with pytest.raises(ValueError, match="exactly one non-zero"):
+        check_sign_matrix(np.ones((4, 2)))
+    with pytest.raises(ValueError, match="exactly one non-zero"):
+        check_sign_matrix(np.zeros((4, 2)))
+    with pytest.raises(ValueError, match=r"shape \(4, 2\)"):
+        validate_sign_matrix(np.zeros((3, 2, 4, 2)), np.eye(2))
+    with pytest.raises(ValueError, match=r"\(T, H, n, m\)"):
+        validate_sign_matrix(np.zeros((3, 4, 2)), S_ARM)
+    with pytest.raises(ValueError, match="horizon"):
+        SignedDerivative(S_ARM, Q_ARM, R_ARM, 0)
+
+
+def test_bad_gradient_inputs():
+    rng = np.random.default_rng(6)
+    states, controls, targets, feats = random_window(rng, n_steps=5)
+    q, r = np.eye(4), np.eye(2)
+    with pytest.raises(ValueError, match="controls must have shape"):
+        control_gradients(states, controls[:-1], targets, S_ARM, q, r, 3)
+    with pytest.raises(ValueError, match="targets must have the shape"):
+        control_gradients(states, controls, targets[:-1], S_ARM, q, r, 3)
+    with pytest.raises(ValueError, match="Q must have shape"):
+        control_gradients(states, controls, targets, S_ARM, np.eye(3), r, 3)
+    with pytest.raises(ValueError, match="sensitivity must be"):
+        control_gradients(states, controls, targets, np.zeros((5, 3, 4)), q, r, 3)
+    with pytest.raises(ValueError, match="horizon steps"):
+        control_gradients(states, controls, targets, np.zeros((5, 2, 4, 2)), q, r, 3)
+    with pytest.raises(ValueError, match="features must have shape"):
+        SignedDerivative(S_ARM, q, r, 3)(states, controls, targets, feats[:-1])
+    with pytest.raises(ValueError, match="features must have shape"):
+        policy_gradient(feats[:, 0], np.zeros((5, 2)), 3)
+    with pytest.raises(ValueError, match="boolean"):
+        policy_gradient(feats, np.zeros((5, 2)), 3, mask=np.ones((3, 2)))
+    with pytest.raises(ValueError, match="shape of theta"):
+        policy_gradient(feats, np.zeros((5, 2)), 3, mask=np.ones((2, 2), bool))
+
+
+def test_bad_loop_and_lqr_inputs(arm_setup):
+    arm, ref, ff, feat, theta_pd = arm_setup
+    est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
+    with pytest.raises(ValueError, match=r"theta must have shape \(d, m\) = \(7, 2\)"):
+        run_online(arm, feat, theta_pd[:6], est, step_size=0.1, n_steps=10)
+    with pytest.raises(ValueError, match="s0 must have shape"):
+        run_online(arm, feat, theta_pd, est, step_size=0.1, n_steps=10, s0=np.zeros(3))
+    with pytest.raises(TypeError, match="SignedDerivative or ModelGradient"):
+        run_online(arm, feat, theta_pd, object(), step_size=0.1, n_steps=10)
+    with pytest.raises(ValueError, match="step_size"):
+        run_online(arm, feat, theta_pd, est, step_size=-1.0, n_steps=10)
+    with pytest.raises(ValueError, match="s must have shape"):
+        feat(np.zeros(3), 0.0)
+    with pytest.raises(ValueError, match="terms"):
+        ArmFeatures(q=ref.q, qd=ref.qd, qdd=ref.qdd, dt=arm.dt, terms=("tan",))
+    with pytest.raises(ValueError, match="feedforward must have shape"):
+        feat.pd_theta(ff)
+    with pytest.raises(ValueError, match="feedforward must have shape"):
+        tracking_lqr(arm, ref.states, ff, Q_ARM, np.ones(2))
+    with pytest.raises(ValueError, match="positive definite"):
+        riccati_gains(np.zeros((2, 4, 4)), np.zeros((2, 4, 2)), Q_ARM, np.zeros(2))
+    with pytest.raises(ValueError, match="B must have shape"):
+        riccati_gains(np.zeros((2, 4, 4)), np.zeros((3, 4, 2)), Q_ARM, np.ones(2))
