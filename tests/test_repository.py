@@ -49,3 +49,27 @@ def test_no_library_module_imports_the_cli():
         if path.name in ("cli.py", "__main__.py"):
             continue
         assert "fepg.cli" not in imported_fepg_modules(path), path
+
+
+# DESIGN.md §8: each layer imports only the layers above it
+ALLOWED = {
+    "sde": set(),
+    "primitives": {"sde"},
+    "systems": {"sde"},
+    "gradients": {"sde", "primitives", "systems"},
+    "tasks": {"sde", "primitives", "systems", "gradients"},
+    "train": {"sde", "primitives", "systems", "gradients", "tasks"},
+    "plot": {"sde", "primitives", "systems", "gradients"},
+}
+
+
+def test_layers_import_only_the_layers_above_them():
+    for layer, allowed in ALLOWED.items():
+        target = ROOT / "fepg" / layer
+        files = list(target.rglob("*.py")) if target.is_dir() else [target.with_suffix(".py")]
+        for path in files:
+            for module in imported_fepg_modules(path):
+                parts = module.split(".")
+                if len(parts) < 2 or parts[1] == layer:
+                    continue
+                assert parts[1] in allowed, f"{path.name} ({layer}) imports {module}"
