@@ -133,8 +133,11 @@ def run_learning(out: Path, seed: int, via_rollouts: int, rhythmic_rollouts: int
         ax.set(xlabel="t [s]", ylabel="y", title=task.name)
         ax.legend(fontsize=8)
         ax = fig.add_subplot(2, 2, 2 * row + 2)
-        ax.semilogy(res.history["rollouts"], res.history["noiseless_cost"], "o-", ms=3)
-        ax.set(xlabel="rollouts (incl. line search)", ylabel="noiseless cost",
+        rollouts = np.concatenate([[1], res.history["rollouts"]])
+        metric = np.concatenate([[task.noiseless_metric(theta0)], res.history["metric"]])
+        ax.semilogy(rollouts, metric, "o-", ms=3)
+        label = "|y(t*) − p*|" if name == "via_point" else "RMS error, last period"
+        ax.set(xlabel="rollouts (incl. line search)", ylabel=f"noiseless {label}",
                title=f"{task.name}: learning curve")  # fmt: skip
         results[name] = {
             "rollouts": res.rollouts,
