@@ -20,7 +20,9 @@ from ._estimators import (
     free_energy,
     likelihood_ratio,
 )
+from ._jump_sign import JumpRecord, jump_sign_update, learn_jump
 from ._pgsd_loops import LearningRecord, rollout_policy, run_episodic, run_online
+from ._reinforce import ReinforceRecord, reinforce_estimate, reinforce_gradient, run_reinforce
 from ._score import (
     SingularMeasureError,
     casadi_theta_jacobian,
@@ -48,9 +50,11 @@ __all__ = [
     "ArmFeatures",
     "FreeEnergy",
     "GradientEstimate",
+    "JumpRecord",
     "LearningRecord",
     "LikelihoodRatio",
     "ModelGradient",
+    "ReinforceRecord",
     "SignValidation",
     "SignedDerivative",
     "SingularMeasureError",
@@ -62,12 +66,17 @@ __all__ = [
     "dominant_sign_matrix",
     "free_energy",
     "girsanov_score",
+    "jump_sign_update",
+    "learn_jump",
     "likelihood_ratio",
     "linear_policy_jacobian",
     "policy_gradient",
+    "reinforce_estimate",
+    "reinforce_gradient",
     "rollout_policy",
     "run_episodic",
     "run_online",
+    "run_reinforce",
     "score_accumulator",
     "step_costs",
     "step_score",

@@ -20,6 +20,14 @@ from ._arm import ELBOWS, ArmParameters, TwoLinkArm
 from ._car import CarParameters, RCCar
 from ._discrete import INTEGRATORS, DiscreteSystem
 from ._jacobians import multi_step_jacobians
+from ._jump_toy import (
+    JUMP_FLIPPED,
+    JUMP_SHORT,
+    JUMP_STATE_NAMES,
+    JUMP_SUCCESS,
+    JumpToy,
+    jump_success_rate,
+)
 from ._lqr import TrackingLQR, closed_loop_rollout, riccati_gains, tracking_lqr
 from ._reference import JointReference, LissajousPath, joint_reference
 from ._track import FigureEightTrack
@@ -27,17 +35,23 @@ from ._track import FigureEightTrack
 __all__ = [
     "ELBOWS",
     "INTEGRATORS",
+    "JUMP_FLIPPED",
+    "JUMP_SHORT",
+    "JUMP_STATE_NAMES",
+    "JUMP_SUCCESS",
     "ArmParameters",
     "CarParameters",
     "DiscreteSystem",
     "FigureEightTrack",
     "JointReference",
+    "JumpToy",
     "LissajousPath",
     "RCCar",
     "TrackingLQR",
     "TwoLinkArm",
     "closed_loop_rollout",
     "joint_reference",
+    "jump_success_rate",
     "multi_step_jacobians",
     "riccati_gains",
     "tracking_lqr",

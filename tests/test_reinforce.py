@@ -1,0 +1,235 @@
+"""REINFORCE with parameter noise (the PGSD paper's comparator, §IV-A).
+
+Measured (default arm, default reference, one 4 s lap = 500 steps, σ = 0.05,
+K = 8, Q = (1, 1, 0.01, 0.01), R = 0; mean step cost × 1e4 over the last
+quarter of the run, 4 seeds, paired with α = 0 on the same noise):
+without resets, 12 updates: α = 0 → 27–31, α = 0.05 → 18–25, α = 0.2 → 11–14
+with common noise and diverges on 3 of 4 seeds without; with resets (episodes
+of 50 steps branching off the ongoing trajectory), 120 updates: α = 0 → 34–41,
+α = 0.2 → 15–18. At K = 50 the per-entry standard error of ĝ on a lap is ≈ 1,
+the size of ĝ itself (≈ 0.25 with common noise): REINFORCE is noisy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fepg.gradients import (
+    ArmFeatures,
+    ReinforceRecord,
+    reinforce_estimate,
+    reinforce_gradient,
+    run_reinforce,
+)
+from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
+
+Q_ARM = np.array([1.0, 1.0, 0.01, 0.01])
+R_ARM = np.zeros(2)
+LAP = 500
+
+
+class LinearSystem:
+    """``s_{k+1} = s_k + B u_k + c ξ_k`` (batched)."""
+
+    def __init__(self, b, c=0.1, dt=0.1):
+        self.b = np.asarray(b, dtype=float)
+        self.n_states, self.n_controls = self.b.shape
+        self.n_noise = self.n_states
+        self.c, self.dt = c, dt
+
+    def step(self, s, u, xi=None, t=0.0):
+        xi = np.zeros_like(s) if xi is None else np.asarray(xi).reshape(np.shape(s))
+        return s + u @ self.b.T + self.c * xi
+
+
+class SetpointFeatures:
+    """φ(s, t) = (s* − s, 1) for a constant target s*."""
+
+    def __init__(self, target):
+        self.target = np.asarray(target, dtype=float)
+
+    def __call__(self, s, t):
+        s = np.asarray(s, dtype=float)
+        return np.concatenate([self.target - s, np.ones(s.shape[:-1] + (1,))], axis=-1)
+
+    def targets(self, t):
+        return np.broadcast_to(self.target, np.shape(t) + self.target.shape).copy()
+
+
+@pytest.fixture(scope="module")
+def arm_setup():
+    arm = TwoLinkArm()
+    ref = joint_reference(arm, LissajousPath(), arm.dt * np.arange(LAP + 1))
+    ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)
+    feat = ArmFeatures(q=ref.q[:LAP], qd=ref.qd[:LAP], qdd=ref.qdd[:LAP], dt=arm.dt)
+    return arm, feat, feat.pd_theta(ff[:LAP])
+
+
+def test_estimate_unbiased_on_quadratic():
+    # J(θ) = (θ − c)ᵀ A (θ − c) + noise: E[ĝ] = 2 A (θ − c) exactly (quadratic ⇒ the
+    # Gaussian smoothing only adds σ² tr A).
+    rng = np.random.default_rng(0)
+    a = np.array([[2.0, 0.5, 0.0], [0.5, 1.0, -0.3], [0.0, -0.3, 0.5]])
+    c = np.array([1.0, -2.0, 0.5])
+    theta = np.array([0.3, 0.1, -0.4])
+    sigma, k, reps = 0.2, 10, 2000
+    eps = rng.standard_normal((reps, k, 3))
+    dth = theta + sigma * eps - c
+    j = np.einsum("rki,ij,rkj->rk", dth, a, dth) + 0.1 * rng.standard_normal((reps, k))
+    grads = np.array([reinforce_estimate(j[r], eps[r], sigma).gradient for r in range(reps)])
+    exact = 2 * a @ (theta - c)
+    se = grads.std(axis=0, ddof=1) / np.sqrt(reps)
+    assert np.all(np.abs(grads.mean(axis=0) - exact) < 4 * se)
+    # the plain mean baseline is biased by (K − 1)/K, detectably here
+    biased = np.array(
+        [reinforce_estimate(j[r], eps[r], sigma, baseline="mean").gradient for r in range(reps)]
+    )
+    np.testing.assert_allclose(biased.mean(axis=0), exact * (k - 1) / k, atol=4 * se.max())
+
+
+def test_rollout_estimate_unbiased_one_step_linear():
+    # One step of s' = s + B u + c ξ, u = θᵀ(s* − s, 1), J = e'ᵀ Q e' + uᵀ R u: quadratic in θ,
+    # ∇J = φ ∂J/∂uᵀ with ∂J/∂u = −2 Bᵀ Q (s* − s − B u) + 2 R u.
+    b = np.array([[1.0, 0.2], [0.0, 0.5]])
+    sys_, feat = LinearSystem(b), SetpointFeatures([1.0, -0.5])
+    s0 = np.array([0.2, 0.3])
+    theta = np.array([[0.4, 0.0], [0.1, 0.3], [0.05, -0.1]])
+    q, r = np.array([1.0, 2.0]), np.array([0.1, 0.2])
+    phi = feat(s0, 0.0)
+    u = theta.T @ phi
+    du = -2 * b.T @ (q * (feat.target - s0 - b @ u)) + 2 * r * u
+    exact = np.outer(phi, du).ravel()
+    rng = np.random.default_rng(1)
+    grads = np.array(
+        [
+            reinforce_gradient(
+                sys_, feat, theta, Q=q, R=r, sigma=0.1, n_episodes=8, n_steps=1, s0=s0, seed=rng
+            ).gradient
+            for _ in range(1500)
+        ]
+    )
+    se = grads.std(axis=0, ddof=1) / np.sqrt(len(grads))
+    assert np.all(np.abs(grads.mean(axis=0) - exact) < 4 * se)
+
+
+def test_arm_short_run_lowers_cost(arm_setup):
+    # Paired with α = 0 on the same noise (the draws do not depend on α). With common noise
+    # across an update's rollouts, 6 updates of K = 8 one-lap episodes at α = 0.05 lower the
+    # mean nominal lap cost of the last 2 updates: ratio to α = 0 of 0.70–0.91 over seeds
+    # 0–7 (0.75 on seed 0); asserted < 0.95.
+    arm, feat, th0 = arm_setup
+    kw = dict(Q=Q_ARM, R=R_ARM, sigma=0.05, n_updates=6, n_episodes=8, seed=0, common_noise=True)
+    learn = run_reinforce(arm, feat, th0, step_size=0.05, **kw)
+    frozen = run_reinforce(arm, feat, th0, step_size=0.0, **kw)
+    assert isinstance(learn, ReinforceRecord)
+    assert learn.costs.shape == (6,) and learn.episode_costs.shape == (6, 8)
+    assert learn.thetas.shape == (7, 7, 2) and learn.states.shape == (LAP + 1, 4)
+    assert np.all(np.isfinite(learn.thetas))
+    np.testing.assert_array_equal(frozen.thetas[-1], th0)
+    np.testing.assert_array_equal(learn.start_times, 0.0)
+    assert learn.costs[-2:].mean() < 0.95 * frozen.costs[-2:].mean()
+
+
+def test_arm_independent_noise_does_not_diverge(arm_setup):
+    # Independent system noise per rollout (as on a robot) at α = 0.02: the ratio to α = 0
+    # is 0.82–1.12 over seeds 0–7 (REINFORCE is noisy); asserted: finite and < 1.5.
+    arm, feat, th0 = arm_setup
+    kw = dict(Q=Q_ARM, R=R_ARM, sigma=0.05, n_updates=6, n_episodes=8, seed=1)
+    learn = run_reinforce(arm, feat, th0, step_size=0.02, **kw)
+    frozen = run_reinforce(arm, feat, th0, step_size=0.0, **kw)
+    assert np.all(np.isfinite(learn.costs))
+    assert learn.costs[-2:].mean() < 1.5 * frozen.costs[-2:].mean()
+
+
+def test_arm_with_resets(arm_setup):
+    # Episodes of 50 steps branching off the ongoing trajectory, 30 updates = 3 laps, common
+    # noise, α = 0.1: last-10 cost ratio to α = 0 of 0.83–0.97 over seeds 0–7 (0.85 on seed 0).
+    arm, feat, th0 = arm_setup
+    kw = dict(
+        Q=Q_ARM, R=R_ARM, sigma=0.05, n_updates=30, n_episodes=6, episode_steps=50,
+        resets=True, seed=0, common_noise=True,
+    )  # fmt: skip
+    learn = run_reinforce(arm, feat, th0, step_size=0.1, **kw)
+    frozen = run_reinforce(arm, feat, th0, step_size=0.0, **kw)
+    np.testing.assert_allclose(learn.start_times, arm.dt * 50 * np.arange(30))
+    assert np.all(np.isfinite(learn.costs))
+    assert learn.costs[-10:].mean() < frozen.costs[-10:].mean()
+
+
+def test_reproducible(arm_setup):
+    arm, feat, th0 = arm_setup
+    kw = dict(Q=Q_ARM, R=R_ARM, step_size=0.05, sigma=0.05, n_updates=2, n_episodes=3)
+    a = run_reinforce(arm, feat, th0, episode_steps=40, seed=7, **kw)
+    b = run_reinforce(arm, feat, th0, episode_steps=40, seed=7, **kw)
+    c = run_reinforce(arm, feat, th0, episode_steps=40, seed=8, **kw)
+    np.testing.assert_array_equal(a.thetas, b.thetas)
+    np.testing.assert_array_equal(a.episode_costs, b.episode_costs)
+    assert not np.array_equal(a.thetas, c.thetas)
+
+
+def test_common_noise_lowers_variance():
+    b = np.eye(2)
+    sys_, feat = LinearSystem(b, c=0.5), SetpointFeatures([1.0, -0.5])
+    theta = np.zeros((3, 2))
+    kw = dict(Q=np.ones(2), R=np.zeros(2), sigma=0.1, n_episodes=8, n_steps=3)
+    indep = [reinforce_gradient(sys_, feat, theta, seed=s, **kw).gradient for s in range(200)]
+    common = [
+        reinforce_gradient(sys_, feat, theta, seed=s, common_noise=True, **kw).gradient
+        for s in range(200)
+    ]
+    assert np.var(common, axis=0).sum() < np.var(indep, axis=0).sum()
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_divergence_raises():
+    sys_, feat = LinearSystem(np.eye(1) * 1e200, c=0.0), SetpointFeatures([1.0])
+    with pytest.raises(FloatingPointError):
+        run_reinforce(
+            sys_, feat, np.ones((2, 1)), Q=[1.0], R=[0.0], step_size=0.1, sigma=0.1,
+            n_updates=2, n_episodes=2, episode_steps=5, seed=0,
+        )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "match"),
+    [
+        ({"sigma": 0.0}, ValueError, "sigma"),
+        ({"sigma": np.nan}, ValueError, "sigma"),
+        ({"step_size": -1.0}, ValueError, "step_size"),
+        ({"n_episodes": 1}, ValueError, "n_episodes"),
+        ({"n_updates": 0}, ValueError, "horizon"),
+        ({"episode_steps": 2.5}, ValueError, "horizon"),
+        ({"theta0": np.zeros((3, 1))}, ValueError, "theta"),
+        ({"theta0": np.full((3, 2), np.nan)}, ValueError, "NaN"),
+        ({"s0": np.zeros(3)}, ValueError, "s0"),
+        ({"Q": np.ones(3)}, ValueError, "Q"),
+        ({"R": np.ones((3, 3))}, ValueError, "R"),
+        ({"episode_steps": None}, TypeError, "episode_steps"),
+    ],
+)
+def test_run_bad_input(kwargs, exc, match):
+    sys_, feat = LinearSystem(np.eye(2)), SetpointFeatures([1.0, 0.0])
+    args = dict(
+        theta0=np.zeros((3, 2)), Q=np.ones(2), R=np.zeros(2), step_size=0.1, sigma=0.1,
+        n_updates=2, n_episodes=3, episode_steps=2,
+    )  # fmt: skip
+    args.update(kwargs)
+    with pytest.raises(exc, match=match):
+        run_reinforce(sys_, feat, **args)
+
+
+@pytest.mark.parametrize(
+    ("costs", "noise", "sigma", "baseline", "match"),
+    [
+        (np.ones(1), np.ones((1, 2)), 0.1, "leave_one_out", "K >= 2"),
+        (np.ones(3), np.ones((2, 2)), 0.1, "leave_one_out", "noise"),
+        (np.ones(3), np.ones(3), 0.1, "leave_one_out", "noise"),
+        (np.array([1.0, np.inf, 0.0]), np.ones((3, 2)), 0.1, "leave_one_out", "NaN"),
+        (np.ones(3), np.ones((3, 2)), -0.1, "leave_one_out", "sigma"),
+        (np.ones(3), np.ones((3, 2)), 0.1, "median", "baseline"),
+    ],
+)
+def test_estimate_bad_input(costs, noise, sigma, baseline, match):
+    with pytest.raises(ValueError, match=match):
+        reinforce_estimate(costs, noise, sigma, baseline=baseline)
