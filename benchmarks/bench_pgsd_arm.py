@@ -16,7 +16,7 @@ Methods, each online over 2000 steps (4 laps) from the PD controller θ_PD
 - PD: θ_PD fixed;
 - TV-LQR: ``tracking_lqr`` about the 4-lap reference with the exact linearisation
   (R_lqr = 1e-6 I): the model-based lower bound;
-- REINFORCE: placeholder (written in parallel; see ``run_reinforce``).
+- REINFORCE with resets to observed states (parameter noise, K = 8 episodes of 50 steps).
 
 Noise: each evaluation seed gives one torque-noise stream ξ, shared by every
 method (common random numbers: none of them explores). Step sizes: a factor-2
@@ -59,10 +59,12 @@ from scipy import stats  # noqa: E402
 
 from fepg.gradients import (  # noqa: E402
     ArmFeatures,
+    LearningRecord,
     ModelGradient,
     SignedDerivative,
     rollout_policy,
     run_online,
+    run_reinforce,
     step_costs,
     validate_sign_matrix,
 )
@@ -90,6 +92,7 @@ DIVERGE_FACTOR = 10.0
 GRIDS = {
     "PGSD": 0.025 * 2.0 ** np.arange(9),  # 0.025 .. 6.4
     "true-gradient PG": 25.0 * 2.0 ** np.arange(9),  # 25 .. 6400
+    "REINFORCE (resets)": 0.005 * 2.0 ** np.arange(7),  # 0.005 .. 0.32
 }
 TARGETS = {
     "reduction_final": 0.90,
@@ -153,6 +156,8 @@ def lqr_costs(n_steps: int, seed: int) -> np.ndarray:
 
 def learn(method: str, alpha: float, n_steps: int, seed: int):
     """One online run; None if it diverged (non-finite state or controls)."""
+    if method == "REINFORCE (resets)":
+        return run_reinforce_resets(alpha, n_steps, seed)
     st = setup()
     try:
         with np.errstate(all="ignore"):
@@ -168,18 +173,35 @@ def learn(method: str, alpha: float, n_steps: int, seed: int):
         return None
 
 
-# == REINFORCE: placeholder =================================================================
-# >>> REINFORCE (issue 5) is being written in parallel by someone else. <<<
-# Plug it in here: return the per-step costs (n_steps,) of an online/episodic REINFORCE
-# run from θ_PD on noise stream `seed` and its final θ (d, m), or None if it diverged,
-# then add "REINFORCE" to LEARNERS (with a step-size grid in GRIDS) so that it is
-# tuned, evaluated and tabulated like the other learners.
-def run_reinforce(alpha: float, n_steps: int, seed: int):
-    """REINFORCE baseline: not implemented here yet (see the comment above)."""
-    raise NotImplementedError("REINFORCE baseline: being written in parallel (issue 5)")
+# == REINFORCE with resets ====================================================================
+# The paper's comparator: Gaussian parameter noise, K perturbed episodes of L steps per
+# update, each restarted from the current state of the ongoing nominal trajectory (the
+# "resets to observed states" variant); the nominal trajectory then advances L steps with
+# the updated θ. Its per-step cost is the nominal rollout's, so the time axis matches the
+# online learners (REINFORCE additionally uses K·L simulated steps per update).
+REINFORCE_EPISODES, REINFORCE_STEPS, REINFORCE_SIGMA = 8, 50, 0.05
 
 
-LEARNERS = ("PGSD", "true-gradient PG")  # + "REINFORCE" once run_reinforce exists
+def run_reinforce_resets(alpha: float, n_steps: int, seed: int):
+    """Per-step costs (n_steps,) and final θ, or None if it diverged."""
+    st = setup()
+    try:
+        with np.errstate(all="ignore"):
+            rec = run_reinforce(
+                st["arm"], st["feat"], st["theta_pd"], Q=Q_ARM, R=R_ARM, step_size=float(alpha),
+                sigma=REINFORCE_SIGMA, n_updates=n_steps // REINFORCE_STEPS,
+                n_episodes=REINFORCE_EPISODES, episode_steps=REINFORCE_STEPS, resets=True,
+                seed=seed,
+            )  # fmt: skip
+    except (FloatingPointError, ValueError):
+        return None
+    costs = np.repeat(rec.costs, REINFORCE_STEPS)[:n_steps]
+    if not np.all(np.isfinite(costs)):
+        return None
+    return LearningRecord(costs, costs, rec.thetas, rec.states, rec.controls)
+
+
+LEARNERS = ("PGSD", "true-gradient PG", "REINFORCE (resets)")
 
 
 # == jobs (run in worker processes) ==========================================================
@@ -363,7 +385,6 @@ def main() -> None:
             mu, hw = t_interval(per_lap[:, i])
             cells.append(f"{mu * 1e4:6.3f} ± {hw * 1e4:5.3f}")
         print(f"  {m:17s} " + "  ".join(cells))
-    print(f"  {'REINFORCE':17s} (not run: being written in parallel, see run_reinforce)")
 
     # -- per seed --------------------------------------------------------------------
     early, late = min(WINDOW, n_steps), n_steps
