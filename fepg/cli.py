@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -169,9 +170,10 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--via-rollouts", type=int, default=200, help="budget, via-point task")
     demo.add_argument("--rhythmic-rollouts", type=int, default=600, help="budget, rhythmic task")
     demo.add_argument("--no-learning", action="store_true", help="only the jump diffusion")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
+        argv = ["demo", *argv]  # the demo is the default command
     args = parser.parse_args(argv)
-    if args.command is None:
-        args = parser.parse_args(["demo", *(argv or [])])
     if args.paths < 2 or args.steps < 1:
         parser.error("--paths must be >= 2 and --steps >= 1")
     summary = run_demo(args.out, args.paths, args.steps, args.seed)

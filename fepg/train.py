@@ -39,6 +39,7 @@ class FixedStep:
     gamma: float
     decay: float = 0.0
     normalize: bool = False
+    uses_noiseless_cost = False  # class attribute: no noiseless rollouts are needed
 
     def init(self) -> dict[str, float]:
         """Initial state."""
@@ -186,7 +187,7 @@ def train(
     if checkpoint is not None and Path(checkpoint).exists():
         theta, history, state, start_update, used, elapsed = _load(checkpoint, config)
     cost_at_theta = task.noiseless_cost(theta)
-    if start_update == 0:
+    if start_update == 0 and getattr(step, "uses_noiseless_cost", True):
         used += 1  # the line search needs the starting cost: one noiseless rollout
     update = start_update
     while n_updates is None or update < n_updates:

@@ -111,7 +111,8 @@ def test_fixed_normalised_step_learns_the_via_point_roughly():
     assert h["noiseless_cost"][-1] < 0.1 * h["noiseless_cost"][0]
     # γ_i = γ / (1 + decay·i); a normalised step moves θ by exactly γ; no evaluations
     assert_allclose(h["step_size"], 100.0 / (1.0 + 0.1 * np.arange(n)))
-    assert_array_equal(h["rollouts"], 1 + K * np.arange(1, n + 1))
+    # a fixed step needs no noiseless rollout: only the K noisy ones count
+    assert_array_equal(h["rollouts"], K * np.arange(1, n + 1))
     first = train(FE, task, theta0, n_updates=1, step=FIXED, seed=0)
     assert np.linalg.norm(first.theta - theta0) == pytest.approx(100.0)
 

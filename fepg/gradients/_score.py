@@ -148,6 +148,13 @@ def girsanov_score(
     """
     if paths.noise is None:
         raise ValueError("paths must carry recorded noise (simulate with record_noise=True)")
+    if paths.method != "euler":
+        raise ValueError(
+            f"the Girsanov score here is the score of the Euler–Maruyama transition density; "
+            f"these paths were simulated with method={paths.method!r}, whose transitions "
+            "differ (sub-steps, stages), so the estimator would be biased: simulate with "
+            "method='euler'"
+        )
     n_steps = paths.grid.size - 1
     if paths.x.shape[1] != n_steps + 1:
         raise ValueError("paths must store every time point (simulate with save_at='all')")
@@ -169,7 +176,8 @@ def girsanov_score(
             )
         )
     if not increments:
-        p = np.asarray(jac(paths.grid[0], paths.x[:, 0], None)).shape[2]
+        u0 = None if paths.u is None else paths.u[:, 0]
+        p = np.asarray(jac(paths.grid[0], paths.x[:, 0], u0)).shape[2]
         increments = [np.zeros((paths.n_paths, p))]
     out = np.stack(increments, axis=1)
     return out if per_step else out.sum(axis=1)
@@ -181,7 +189,8 @@ def score_accumulator(
     """An ``accumulate`` function for :func:`fepg.sde.simulate` that sums the score on the fly.
 
     ``simulate(..., accumulate={"score": score_accumulator(model)})`` gives the
-    score in ``paths.totals["score"]`` without storing the paths.
+    score in ``paths.totals["score"]`` without storing the paths. Use it with
+    ``method="euler"`` only: the score is that of the Euler transition density.
     """
     jac = resolve_jacobian(model, jacobian)
     constant = _constant_pinv(model)

@@ -219,7 +219,7 @@ class MovementPrimitive(JumpDiffusion):
 
     def _linear_part(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(Aᵀ, b) with the affine part of F: x @ Aᵀ + b (cached on τ, gains and goal)."""
-        key = (self._tau, self.alpha_z, self.beta_z, self._goal_version)
+        key = (self.alpha_z, self.beta_z, self._goal_version, self._canonical_key())
         if self._linear_key != key:
             c, d, n = self.n_canonical, self.n_dofs, self.n_state
             a = np.zeros((n, n))
@@ -466,9 +466,11 @@ def demonstration(
         if value is None:
             return np.gradient(of, t, axis=0, edge_order=2)
         arr = np.asarray(value, dtype=float)
-        if arr.size != y.size:
+        if arr.ndim == 1 and y.shape[1] == 1:
+            arr = arr[:, None]
+        if arr.shape != y.shape:
             raise ValueError(f"{name} must have the shape of y {y.shape}, got {arr.shape}")
-        return arr.reshape(y.shape)
+        return arr
 
     yd = derivative(yd, y, "yd")
     ydd = derivative(ydd, yd, "ydd")

@@ -176,7 +176,7 @@ class PointAttractor(MovementPrimitive):
             self, fitted.
         """
         t, y, yd, ydd = demonstration(t, y, yd, ydd, self.n_dofs, regularization)
-        if self._scaling == "goal" and np.any(y[0] == y[-1]):
+        if isinstance(self._scaling, str) and self._scaling == "goal" and np.any(y[0] == y[-1]):
             raise ValueError(
                 f"cannot fit with scaling='goal': the demonstration ends where it starts for "
                 f"DOF(s) {np.flatnonzero(y[0] == y[-1]).tolist()}, so the forcing scale "

@@ -116,17 +116,18 @@ class Noise:
 
     def select(self, rows: slice | NDArray[np.int64]) -> Noise:
         """Noise of a subset of paths (renumbered from 0), e.g. one chunk."""
-        idx = np.arange(self.n_paths)[rows]
+        idx = np.atleast_1d(np.arange(self.n_paths)[rows])
         events = None
         if self.events is not None:
-            new_index = np.full(self.n_paths, -1)
-            new_index[idx] = np.arange(idx.size)
-            keep = np.flatnonzero(new_index[self.events.path] >= 0)
-            ev = self.events.take(keep)
-            # reorder to the new path order, keeping (step, time) order inside a path
-            new_path = new_index[ev.path]
-            order = np.lexsort((ev.time, ev.step, new_path))
-            events = replace(ev.take(order), path=new_path[order])
+            # events are sorted by (path, step, time): each path's events are one run
+            ev = self.events
+            counts = np.bincount(ev.path, minlength=self.n_paths)
+            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            per_row = counts[idx]  # a path selected twice gets its events twice
+            owner = np.repeat(np.arange(idx.size), per_row)
+            offset = np.arange(per_row.sum()) - np.repeat(np.cumsum(per_row) - per_row, per_row)
+            take = np.repeat(starts[idx], per_row) + offset
+            events = replace(ev.take(take), path=owner)
         return Noise(
             t=self.t,
             dW=_take_paths(self.dW, idx),
