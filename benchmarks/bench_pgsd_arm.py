@@ -58,6 +58,8 @@ import numpy as np  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from fepg.gradients import (  # noqa: E402
+    ARM_SIGN_MATRIX,
+    ARM_STATE_WEIGHTS,
     ArmFeatures,
     LearningRecord,
     ModelGradient,
@@ -77,8 +79,8 @@ from fepg.systems import (  # noqa: E402
     tracking_lqr,
 )
 
-S_ARM = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
-Q_ARM = np.array([1.0, 1.0, 0.01, 0.01])
+S_ARM = ARM_SIGN_MATRIX
+Q_ARM = ARM_STATE_WEIGHTS
 R_ARM = np.zeros(2)
 R_LQR = np.full(2, 1e-6)
 H = 5

@@ -6,6 +6,8 @@ import pytest
 
 matplotlib.use("Agg")
 
+import matplotlib.pyplot as plt
+
 from fepg.sde import JumpDiffusion, PoissonJumps
 
 
@@ -39,3 +41,15 @@ def merton():
 def controlled():
     """1-d controlled linear system dx = (-x + u) dt + 0.2 dw."""
     return JumpDiffusion(lambda t, x, u: -x + u, np.array([[0.2]]), noise="additive")
+
+
+@pytest.fixture
+def no_show_and_close(monkeypatch):
+    """Fail a test whose helper calls plt.show(); close every figure afterwards."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a plotting helper called plt.show()")
+
+    monkeypatch.setattr(plt, "show", refuse)
+    yield
+    plt.close("all")

@@ -15,6 +15,8 @@ import pytest
 from scipy.linalg import solve_discrete_are
 
 from fepg.gradients import (
+    ARM_SIGN_MATRIX,
+    ARM_STATE_WEIGHTS,
     ArmFeatures,
     ModelGradient,
     SignedDerivative,
@@ -39,9 +41,8 @@ from fepg.systems import (
     tracking_lqr,
 )
 
-S_ARM = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
-"""Each joint's angle and velocity are driven by its own torque, with + sign."""
-Q_ARM = np.array([1.0, 1.0, 0.01, 0.01])
+S_ARM = ARM_SIGN_MATRIX
+Q_ARM = ARM_STATE_WEIGHTS
 R_ARM = np.zeros(2)
 LAP = 500
 

@@ -7,28 +7,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from _plotting import save
 
 from fepg.plot import plot_basis, plot_demo_fit, plot_trajectories
 from fepg.primitives import LimitCycle, PointAttractor
 
-MIN_PNG_BYTES = 10_000  # an empty 100-dpi figure is ~2-5 kB
-
-
-@pytest.fixture(autouse=True)
-def _no_show_and_close(monkeypatch):
-    def refuse(*args, **kwargs):
-        raise AssertionError("a plotting helper called plt.show()")
-
-    monkeypatch.setattr(plt, "show", refuse)
-    yield
-    plt.close("all")
-
-
-def save(fig, path):
-    fig.savefig(path, dpi=80)
-    assert path.exists()
-    assert path.stat().st_size > MIN_PNG_BYTES, path.stat().st_size
-    return path
+pytestmark = pytest.mark.usefixtures("no_show_and_close")  # see conftest.py
 
 
 def path_lines(ax):

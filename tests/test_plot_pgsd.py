@@ -7,30 +7,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+from _plotting import save
 
-from fepg.gradients import validate_sign_matrix
+from fepg.gradients import ARM_SIGN_MATRIX, validate_sign_matrix
 from fepg.plot import plot_learning_curves, plot_sign_validation
 from fepg.systems import LissajousPath, TwoLinkArm, joint_reference, multi_step_jacobians
 
-MIN_PNG_BYTES = 10_000  # an empty 100-dpi figure is ~2-5 kB
-S_ARM = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+S_ARM = ARM_SIGN_MATRIX
 
 
-@pytest.fixture(autouse=True)
-def _no_show_and_close(monkeypatch):
-    def refuse(*args, **kwargs):
-        raise AssertionError("a plotting helper called plt.show()")
-
-    monkeypatch.setattr(plt, "show", refuse)
-    yield
-    plt.close("all")
-
-
-def save(fig, path):
-    fig.savefig(path, dpi=80)
-    assert path.exists()
-    assert path.stat().st_size > MIN_PNG_BYTES, path.stat().st_size
-    return path
+pytestmark = pytest.mark.usefixtures("no_show_and_close")  # see conftest.py
 
 
 @pytest.fixture(scope="module")

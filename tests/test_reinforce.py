@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from fepg.gradients import (
+    ARM_STATE_WEIGHTS,
     ArmFeatures,
     ReinforceRecord,
     reinforce_estimate,
@@ -24,7 +25,7 @@ from fepg.gradients import (
 )
 from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
 
-Q_ARM = np.array([1.0, 1.0, 0.01, 0.01])
+Q_ARM = ARM_STATE_WEIGHTS
 R_ARM = np.zeros(2)
 LAP = 500
 

@@ -12,7 +12,7 @@
   :func:`run_episodic`.
 """
 
-from ._arm_features import ARM_TERMS, ArmFeatures
+from ._arm_features import ARM_SIGN_MATRIX, ARM_STATE_WEIGHTS, ARM_TERMS, ArmFeatures
 from ._estimators import (
     FreeEnergy,
     GradientEstimate,
@@ -46,6 +46,8 @@ from ._signed import (
 )
 
 __all__ = [
+    "ARM_SIGN_MATRIX",
+    "ARM_STATE_WEIGHTS",
     "ARM_TERMS",
     "ArmFeatures",
     "FreeEnergy",

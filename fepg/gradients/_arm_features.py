@@ -8,6 +8,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+# == the arm experiment's sign matrix and weights ============================================
+
+ARM_SIGN_MATRIX: NDArray[np.float64] = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0], [0.0, 1.0]])
+"""S of the arm (states q1, q2, q̇1, q̇2; torques τ1, τ2): each joint's angle and velocity
+are driven by its own torque, with + sign."""
+
+ARM_STATE_WEIGHTS: NDArray[np.float64] = np.array([1.0, 1.0, 0.01, 0.01])
+"""diag Q of the arm's tracking cost (angle errors weigh 100x velocity errors)."""
+
 # == the arm's features ====================================================================
 
 ARM_TERMS: tuple[str, ...] = ("bias", "sin", "cos")
