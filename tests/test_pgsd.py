@@ -114,6 +114,7 @@ def test_validation_recovers_known_D_and_epsilon():
     err -= proj[None, None, :, None] * sign
     jac = d[:, None] * (sign + err)
     v = validate_sign_matrix(jac, sign)
+    # exact by construction (no noise, no fit error): only round-off, ~1e-15, remains
     np.testing.assert_allclose(v.scale, d, rtol=1e-12)
     np.testing.assert_allclose(v.error, err, atol=1e-12)
     want = np.linalg.norm(err, ord=2, axis=(-2, -1))
@@ -188,6 +189,7 @@ def test_control_gradients_match_the_formula(horizon):
     for sens in (S_ARM, jac):
         got = control_gradients(states, controls, targets, sens, q, r, horizon)
         want = brute_control_gradients(states, controls, targets, sens, q, r, horizon)
+        # the same sums in another order: agreement to round-off (entries are O(1))
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     # Jacobians all equal to S reproduce PGSD exactly
     tiled = np.broadcast_to(S_ARM, (12, horizon, 4, 2))
