@@ -2,8 +2,9 @@
 
 Measured on the default arm along its default reference (one 4 s lap, dt =
 0.008 s, H = 5, S = each joint's angle and velocity rows to its own torque):
-ε = max ‖E‖₂ ≈ 3.5, median ‖E‖₂ ≈ 1.38, dominant-sign fraction ≈ 0.79 (1.0 on
-the q2, q̇2 rows, ≈ 0.58 on the q1, q̇1 rows). One lap of online PGSD on common
+ε = max ‖E‖₂ ≈ 3.5, median ‖E‖₂ ≈ 1.38; S's entries have the Jacobian's sign
+everywhere (fraction 1.0), but the row's largest entry is S's only ≈ 0.79 of the
+time (1.0 on the q2, q̇2 rows, ≈ 0.58 on the q1, q̇1 rows). One lap of online PGSD on common
 noise: tracking cost per step ≈ 13e-4 against the PD start's ≈ 23e-4; the
 learned θ, frozen, ≈ 7e-4 against PD's ≈ 33e-4 on a fresh lap; TV-LQR ≈ 3.7e-4.
 """
@@ -28,9 +29,11 @@ from fepg.gradients import (
     rollout_policy,
     run_episodic,
     run_online,
+    run_reinforce,
     step_costs,
     validate_sign_matrix,
 )
+from fepg.gradients._reinforce import run_reinforce_online
 from fepg.systems import (
     LissajousPath,
     TwoLinkArm,
@@ -121,6 +124,8 @@ def test_validation_recovers_known_D_and_epsilon():
     assert v.epsilon == pytest.approx(want.max(), rel=1e-12)
     assert v.median == pytest.approx(np.median(want), rel=1e-12)
     assert v.sign_fraction == 1.0  # |E| << 1: S's entry stays dominant
+    assert v.support_sign_fraction == 1.0
+    np.testing.assert_array_equal(v.support_row_fraction, np.ones(n))
     np.testing.assert_array_equal(dominant_sign_matrix(jac), sign)
     # NaN entries (beyond the end of a trajectory) are ignored
     jac_nan = jac.copy()
@@ -139,8 +144,21 @@ def test_wrong_sign_is_reported():
     jac = np.tile(np.array([[-2.0, 0.1], [0.0, 1.0]]), (10, 3, 1, 1))
     v = validate_sign_matrix(jac, np.eye(2))
     assert v.row_fraction[0] == 0.0 and v.row_fraction[1] == 1.0
+    np.testing.assert_array_equal(v.support_row_fraction, [0.0, 1.0])
+    assert v.support_sign_fraction == 0.5
     assert v.scale[0] == pytest.approx(1e-12)  # clipped: the fitted d_0 is negative
     assert v.epsilon > 1e6
+
+
+def test_support_sign_counts_S_entries_even_when_another_control_dominates():
+    """Row 0: J = (1, 3): S's entry (+1, col 0) has the right sign but is not dominant;
+    row 1: J = (0.5, −0.2) against S = (0, +1): col 1 has the wrong sign. Half of the
+    rows hold S's sign on S's entry; the dominant-entry count is 0 of 2 rows."""
+    jac = np.tile(np.array([[1.0, 3.0], [0.5, -0.2]]), (4, 2, 1, 1))
+    v = validate_sign_matrix(jac, np.eye(2))
+    np.testing.assert_array_equal(v.support_row_fraction, [1.0, 0.0])
+    np.testing.assert_array_equal(v.row_fraction, [0.0, 0.0])
+    assert v.support_sign_fraction == 0.5 and v.sign_fraction == 0.0
 
 
 def test_arm_sign_matrix_along_the_reference(arm_setup):
@@ -163,6 +181,9 @@ def test_arm_sign_matrix_along_the_reference(arm_setup):
         f"D = {v.scale}; per-horizon D: eps = {vh.epsilon:.3f}, median = {vh.median:.3f}"
     )
     np.testing.assert_array_equal(dominant_sign_matrix(jac), S_ARM)
+    # S's own entries always have the Jacobian's sign (issue 5: >= 99%): each torque
+    # speeds up its own joint, (M⁻¹)_ii > 0 for a positive definite M
+    assert v.support_sign_fraction >= 0.99
     assert v.sign_fraction > 0.75
     assert np.all(v.row_fraction[[1, 3]] == 1.0)
     assert np.all(v.row_fraction[[0, 2]] > 0.5)
@@ -307,6 +328,58 @@ def test_online_pgsd_beats_pd_and_lqr_beats_both(arm_setup):
     assert pgsd_fresh < 0.5 * pd_fresh
     assert lqr_same < pd_online and lqr_fresh < pd_fresh
     assert lqr_fresh < pgsd_fresh  # the model-based lower bound
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_issue_targets_on_one_lap_from_pure_pd(arm_setup, seed):
+    """Issue 5's arm targets on a cheaper configuration: 1 lap (500 steps) instead of 4.
+
+    From the paper's initial controller, pure PD (no feedforward), with the step sizes
+    the benchmark tuned (``benchmarks/bench_pgsd_arm.py``: PGSD α = 0.4, true-gradient
+    α = 400, REINFORCE with resets α = 0.16, σ = 0.2, K = 8 x 50 steps; without resets
+    α = 0.02, σ = 0.2). The thresholds are the issue's; measured over seeds 0-5 on this
+    configuration: reduction vs PD 97.2-97.9% over steps [0, 250), 99.0-99.3% over
+    [250, 500), frozen θ on a fresh lap 98.9-99.4%; PGSD / true-gradient 0.43-0.64;
+    PGSD / TV-LQR 1.13-1.60; REINFORCE / PGSD 15.6-61.8 with resets, 96-176 without.
+    One run per method and seed, common noise: the margins are many times the
+    seed-to-seed spread, so two seeds suffice.
+    """
+    arm, ref, ff, feat, _ = arm_setup
+    th0 = feat.pd_theta()
+    targets = ref.states[:-1]
+
+    def cost(states, controls):
+        return step_costs(states[:-1], controls, targets, Q_ARM, R_ARM)
+
+    pd = cost(*rollout_policy(arm, feat, th0, LAP, seed=seed)[:2])
+    pgsd = run_online(
+        arm, feat, th0, SignedDerivative(S_ARM, Q_ARM, R_ARM, 5), step_size=0.4, n_steps=LAP,
+        seed=seed,
+    )  # fmt: skip
+    true_pg = run_online(
+        arm, feat, th0, ModelGradient(Q_ARM, R_ARM, 5), step_size=400.0, n_steps=LAP, seed=seed
+    )
+    resets = run_reinforce(
+        arm, feat, th0, Q=Q_ARM, R=R_ARM, step_size=0.16, sigma=0.2, n_updates=LAP // 50,
+        n_episodes=8, episode_steps=50, resets=True, seed=seed,
+    )  # fmt: skip
+    no_resets = run_reinforce_online(
+        arm, feat, th0, Q=Q_ARM, R=R_ARM, step_size=0.02, sigma=0.2, n_steps=LAP,
+        n_episodes=8, episode_steps=50, seed=seed,
+    )  # fmt: skip
+    lqr = tracking_lqr(arm, ref.states, ff[:-1], Q_ARM, np.full(2, 1e-6))
+    lqr_cost = cost(*closed_loop_rollout(arm, lqr, ref.states[0], LAP, seed=seed))
+    fresh = 100 + seed
+    pd_fresh = cost(*rollout_policy(arm, feat, th0, LAP, seed=fresh)[:2]).mean()
+    frozen = cost(*rollout_policy(arm, feat, pgsd.theta, LAP, seed=fresh)[:2]).mean()
+    final = pgsd.costs[250:].mean()
+    assert 1 - pgsd.costs[:250].mean() / pd[:250].mean() >= 0.5
+    assert 1 - final / pd[250:].mean() >= 0.9
+    assert 1 - frozen / pd_fresh >= 0.85
+    assert final <= 1.5 * true_pg.costs[250:].mean()
+    assert final <= 10 * lqr_cost[250:].mean()
+    assert resets.costs[5:].mean() >= 1.5 * final  # the nominal rollout of steps 250-499
+    assert no_resets.costs[250:].mean() >= 10 * final
 
 
 def test_episodic_pgsd_on_the_arm(arm_setup):

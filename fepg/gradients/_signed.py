@@ -13,7 +13,8 @@ This module provides
 
 - :func:`validate_sign_matrix`: Theorem 1's decomposition
   ``∂s_{t+h+1}/∂u_t = D (S + E_{t,h})`` fitted to exact (CasADi) Jacobians, with
-  ε = max ‖E‖₂ and the fraction of dominant entries that S gets right;
+  ε = max ‖E‖₂, the fraction of dominant entries that S gets right and the fraction of
+  S's own entries whose sign the exact Jacobian shares;
 - :func:`control_gradients` / :func:`policy_gradient` (pure functions) and the
   estimators :class:`SignedDerivative` (PGSD) and :class:`ModelGradient`
   (the same formula with the exact Jacobians: the true policy gradient);
@@ -169,6 +170,13 @@ class SignValidation:
         largest magnitude; all-zero rows skipped) whose column and sign S gets right.
     row_fraction : ndarray, shape (n,)
         The same per state row (NaN for a row that is zero everywhere).
+    support_sign_fraction : float
+        Fraction of the entries of J at S's non-zero positions (one per row of
+        each J_{t,h}; zero entries skipped) whose sign is S's: whether the
+        control S names moves its state the way S says, whether or not another
+        control moves that state more.
+    support_row_fraction : ndarray, shape (n,)
+        The same per state row.
     relative_error : float
         ``‖J − D S‖_F / ‖J‖_F`` over all (t, h).
     """
@@ -180,6 +188,8 @@ class SignValidation:
     median: float
     sign_fraction: float
     row_fraction: NDArray[np.float64]
+    support_sign_fraction: float
+    support_row_fraction: NDArray[np.float64]
     relative_error: float
 
 
@@ -255,6 +265,13 @@ def validate_sign_matrix(
     with np.errstate(invalid="ignore", divide="ignore"):
         row_frac = np.where(counted > 0, (right & nonzero).sum(0) / counted, np.nan)
     frac = float((right & nonzero).sum() / max(nonzero.sum(), 1))
+    on_support = jv[:, np.arange(n), s_col]  # (N, n): J at S's non-zero entry
+    support_counted = on_support != 0
+    support_right = support_counted & (np.sign(on_support) == s_sign)
+    n_support = support_counted.sum(0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        support_rows = np.where(n_support > 0, support_right.sum(0) / n_support, np.nan)
+    support_frac = float(support_right.sum() / max(support_counted.sum(), 1))
     return SignValidation(
         scale=d,
         error=err,
@@ -263,6 +280,8 @@ def validate_sign_matrix(
         median=float(np.nanmedian(norms)),
         sign_fraction=frac,
         row_fraction=row_frac,
+        support_sign_fraction=support_frac,
+        support_row_fraction=support_rows,
         relative_error=rel,
     )
 
@@ -513,7 +532,11 @@ class ModelGradient:
     closed_loop : bool
         Used by :func:`run_online` / :func:`run_episodic`: chain the closed-loop
         one-step Jacobians ``A_k + B_k θᵀ ∂φ/∂s`` (the sensitivity when the
-        policy is followed) instead of the open-loop ``A_k``.
+        policy is followed) instead of the open-loop ``A_k``. The default is the
+        paper's true gradient: its Jacobians ∂s_{t'}/∂u_t are taken "assuming we
+        are following the policy θ" (PGSD §II-B), and with them the formula is
+        the exact derivative of the windowed cost. ``closed_loop=False`` is the
+        literal "PGSD with exact Jacobians for S": the open-loop ∂s_{t'}/∂u_t.
     """
 
     Q: Any
