@@ -23,6 +23,7 @@ from fepg.gradients import (
     reinforce_gradient,
     run_reinforce,
 )
+from fepg.gradients._reinforce import run_reinforce_online
 from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
 
 Q_ARM = ARM_STATE_WEIGHTS
@@ -234,3 +235,101 @@ def test_run_bad_input(kwargs, exc, match):
 def test_estimate_bad_input(costs, noise, sigma, baseline, match):
     with pytest.raises(ValueError, match=match):
         reinforce_estimate(costs, noise, sigma, baseline=baseline)
+
+
+# == REINFORCE without resets, along one ongoing trajectory =================================
+def manual_online(sys_, feat, theta, *, q, r, alpha, sigma, n_steps, k, steps, seed, s0):
+    """run_reinforce_online as a plain loop: episodes are consecutive pieces of one path."""
+    rng = np.random.default_rng(seed)
+    s, states, thetas = np.asarray(s0, float), [np.asarray(s0, float)], [theta]
+    eps, costs = [], []
+    for e in range(n_steps // steps):
+        eps.append(rng.standard_normal(theta.shape))
+        th = theta + sigma * eps[-1]
+        j = 0.0
+        for _ in range(steps):
+            u = th.T @ feat(s, 0.0)
+            s = sys_.step(s[None], u[None], rng.standard_normal((1, s.size)))[0]
+            e_next = s - feat.target
+            j += e_next @ (q * e_next) + u @ (r * u)
+            states.append(s)
+        costs.append(j)
+        if (e + 1) % k == 0:
+            grad = reinforce_estimate(np.array(costs[-k:]), np.array(eps[-k:]), sigma).gradient
+            theta = theta - alpha * grad.reshape(theta.shape)
+            thetas.append(theta)
+    return np.array(states), np.array(thetas), np.array(costs).reshape(-1, k)
+
+
+def test_online_without_resets_is_consecutive_episodes():
+    """Exact (round-off) agreement with a hand-written loop on a 2-d linear system: 3
+    updates of K = 4 episodes of 5 steps, each episode starting where the last ended."""
+    sys_, feat = LinearSystem(np.array([[0.5, 0.1], [0.0, 0.4]])), SetpointFeatures([1.0, -0.5])
+    th0 = np.array([[0.4, 0.0], [0.1, 0.3], [0.05, -0.1]])
+    q, r, s0 = np.array([1.0, 2.0]), np.array([0.1, 0.2]), np.array([0.2, 0.3])
+    rec = run_reinforce_online(
+        sys_, feat, th0, Q=q, R=r, step_size=0.05, sigma=0.1, n_steps=60, n_episodes=4,
+        episode_steps=5, seed=3, s0=s0,
+    )  # fmt: skip
+    states, thetas, costs = manual_online(
+        sys_, feat, th0, q=q, r=r, alpha=0.05, sigma=0.1, n_steps=60, k=4, steps=5, seed=3, s0=s0
+    )
+    assert isinstance(rec, ReinforceRecord)
+    assert (
+        rec.costs.shape == (60,) and rec.states.shape == (61, 2) and rec.thetas.shape == (4, 3, 2)
+    )
+    np.testing.assert_allclose(rec.states, states, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(rec.thetas, thetas, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(rec.episode_costs, costs, rtol=1e-12)
+    np.testing.assert_allclose(rec.start_times, sys_.dt * 20 * np.arange(3))
+    # per-step costs follow run_online's convention C_k = e_kᵀ Q e_k + u_kᵀ R u_k
+    e = rec.states[:-1] - feat.target
+    np.testing.assert_allclose(
+        rec.costs, np.sum(q * e**2, 1) + np.sum(r * rec.controls**2, 1), rtol=1e-12
+    )
+    # an incomplete last update is not applied: 62 steps still give 3 updates
+    more = run_reinforce_online(
+        sys_, feat, th0, Q=q, R=r, step_size=0.05, sigma=0.1, n_steps=62, n_episodes=4,
+        episode_steps=5, seed=3, s0=s0,
+    )  # fmt: skip
+    assert more.thetas.shape == (4, 3, 2) and more.costs.shape == (62,)
+    np.testing.assert_allclose(more.states[:61], rec.states, rtol=1e-12)
+
+
+def test_online_without_resets_on_the_arm(arm_setup):
+    """From the pure PD controller, 2 updates of K = 8 episodes of 50 steps: finite, θ moves.
+
+    No learning claim: paired with α = 0 on the same draws, the cost ratio of the last lap
+    of 2000 steps at α = 0.005, σ = 0.05 is 0.78-1.02 over seeds 0-5 (REINFORCE without
+    resets is that noisy); its comparison with PGSD is in tests/test_pgsd.py and the
+    arm benchmark."""
+    arm, feat, _ = arm_setup
+    th0 = feat.pd_theta()
+    rec = run_reinforce_online(
+        arm, feat, th0, Q=Q_ARM, R=R_ARM, step_size=0.005, sigma=0.05, n_steps=800,
+        n_episodes=8, episode_steps=50, seed=0,
+    )  # fmt: skip
+    assert rec.thetas.shape == (3, 7, 2) and rec.episode_costs.shape == (2, 8)
+    assert np.all(np.isfinite(rec.costs)) and not np.array_equal(rec.thetas[-1], th0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"sigma": 0.0}, "sigma"),
+        ({"step_size": np.inf}, "step_size"),
+        ({"n_episodes": 1}, "n_episodes"),
+        ({"n_steps": 0}, "horizon"),
+        ({"theta0": np.zeros((2, 2))}, "theta"),
+        ({"s0": np.zeros(5)}, "s0"),
+    ],
+)
+def test_online_without_resets_bad_input(kwargs, match):
+    sys_, feat = LinearSystem(np.eye(2)), SetpointFeatures([1.0, 0.0])
+    args = dict(
+        theta0=np.zeros((3, 2)), Q=np.ones(2), R=np.zeros(2), step_size=0.1, sigma=0.1,
+        n_steps=10, n_episodes=3, episode_steps=2,
+    )  # fmt: skip
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        run_reinforce_online(sys_, feat, **args)

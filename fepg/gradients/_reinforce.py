@@ -33,6 +33,14 @@ keeps the score's variance independent of the episode length.
 In both modes a nominal (noise-free-parameter) rollout runs alongside the K
 episodes in the same batched ``system.step`` call; its mean step cost is the
 learning curve (``costs``), so an update consumes K + 1 rollouts of L steps.
+
+:func:`run_reinforce_online` is REINFORCE on one ongoing trajectory with no resets
+and no simulator at all, the setting of the online PGSD loop: the K episodes of an
+update are K consecutive L-step pieces of the single trajectory, each run with its
+own perturbed θ_i and starting where the previous one ended. Its learning curve is
+the per-step cost of that trajectory, on the same time axis as :func:`run_online`.
+The episodes of an update start from different states, so the baseline removes
+less of J_i's variance: this is what the resets buy.
 """
 
 from __future__ import annotations
@@ -360,3 +368,103 @@ def run_reinforce(
     return ReinforceRecord(
         costs, tracking, np.array(thetas), states[0], controls[0], ep_costs, starts
     )
+
+
+def run_reinforce_online(
+    system: Any,
+    features: Any,
+    theta0: ArrayLike,
+    *,
+    Q: ArrayLike,
+    R: ArrayLike,
+    step_size: float,
+    sigma: float,
+    n_steps: int,
+    n_episodes: int = 8,
+    episode_steps: int = 50,
+    seed: int | np.random.Generator | None = None,
+    s0: ArrayLike | None = None,
+) -> ReinforceRecord:
+    """REINFORCE without resets along one ongoing trajectory (the online PGSD setting).
+
+    The trajectory is cut into episodes of L steps; episode i runs
+    ``θ + σ ε_i`` from wherever episode i − 1 ended, and after every K episodes
+    ``θ ← θ − α ĝ`` with ĝ from :func:`reinforce_estimate` (leave-one-out
+    baseline). Every step is a real step of the one system: nothing is
+    restarted or simulated on the side.
+
+    Parameters
+    ----------
+    system, features, theta0, Q, R, step_size, sigma
+        As :func:`run_reinforce`.
+    n_steps : int
+        Length N of the trajectory (a last, incomplete update is not applied).
+    n_episodes : int
+        K >= 2 episodes per update.
+    episode_steps : int
+        L, steps per episode.
+    seed : int or numpy Generator, optional
+        Per episode: ε_i (d, m), then ξ step by step.
+    s0 : array_like, shape (n,), optional
+        Initial state; ``features.targets(0)`` by default.
+
+    Returns
+    -------
+    ReinforceRecord
+        ``costs`` and ``tracking`` (N,): per-step cost ``C_k`` of the trajectory
+        (k = 0 .. N − 1, the convention of :func:`run_online`); ``thetas``
+        (U+1, d, m) the unperturbed θ before each update and after the last;
+        ``states`` (N+1, n) and ``controls`` (N, m) the whole trajectory;
+        ``episode_costs`` (U, K) the J_i; ``start_times`` (U,) when each
+        update's first episode began.
+
+    Raises
+    ------
+    FloatingPointError
+        If the trajectory diverges (lower ``step_size`` or ``sigma``).
+    """
+    theta, s = _setup(system, features, theta0, Q, R, s0)
+    if not np.isfinite(step_size) or step_size < 0:
+        raise ValueError(f"step_size must be finite and >= 0, got {step_size!r}")
+    sig = _positive(sigma, "sigma")
+    n_total, k, steps = _horizon(n_steps), _horizon(n_episodes), _horizon(episode_steps)
+    if k < 2:
+        raise ValueError(f"n_episodes must be >= 2, got {n_episodes!r}")
+    rng = np.random.default_rng(seed)
+    n, m = system.n_states, system.n_controls
+    states, controls = np.empty((n_total + 1, n)), np.empty((n_total, m))
+    states[0] = s
+    thetas, ep_costs, starts = [theta], [], []
+    eps, costs_j = np.empty((k, *theta.shape)), np.empty(k)
+    done = 0
+    while done < n_total:
+        i = (done // steps) % k
+        if i == 0:
+            starts.append(done * system.dt)
+        eps[i] = rng.standard_normal(theta.shape)
+        length = min(steps, n_total - done)
+        x, u, refs = _rollouts(
+            system, features, (theta + sig * eps[i])[None], states[done], done * system.dt,
+            length, rng, False,
+        )  # fmt: skip
+        if not np.all(np.isfinite(x)):
+            raise FloatingPointError(
+                f"the trajectory diverged in steps {done}..{done + length}; "
+                "lower step_size or sigma"
+            )
+        states[done + 1 : done + length + 1], controls[done : done + length] = x[0, 1:], u[0]
+        costs_j[i] = _episode_costs(x, u, refs, Q, R)[0]
+        done += length
+        if i == k - 1 and length == steps:
+            ep_costs.append(costs_j.copy())
+            grad = reinforce_estimate(costs_j, eps, sig).gradient
+            theta = theta - step_size * grad.reshape(theta.shape)
+            thetas.append(theta)
+    refs = np.asarray(features.targets(system.dt * np.arange(n_total)), dtype=float)
+    zero_r = np.zeros((m, m))
+    costs = step_costs(states[:-1], controls, refs, Q, R)
+    tracking = step_costs(states[:-1], controls, refs, Q, zero_r)
+    return ReinforceRecord(
+        costs, tracking, np.array(thetas), states, controls,
+        np.array(ep_costs).reshape(-1, k), np.array(starts[: len(ep_costs)]),
+    )  # fmt: skip
