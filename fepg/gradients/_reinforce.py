@@ -175,6 +175,16 @@ def _setup(system, features, theta, Q, R, s0):
     return th, s
 
 
+def _learning_args(step_size: Any, sigma: Any, n_episodes: Any) -> tuple[float, int]:
+    """Check α >= 0, σ > 0 and K >= 2 of a learning loop; return (σ, K)."""
+    if not np.isfinite(step_size) or step_size < 0:
+        raise ValueError(f"step_size must be finite and >= 0, got {step_size!r}")
+    k = _horizon(n_episodes)
+    if k < 2:
+        raise ValueError(f"n_episodes must be >= 2, got {n_episodes!r}")
+    return _positive(sigma, "sigma"), k
+
+
 def reinforce_gradient(
     system: Any,
     features: Any,
@@ -332,12 +342,8 @@ def run_reinforce(
         If a rollout diverges (lower ``step_size`` or ``sigma``).
     """
     theta, s_start = _setup(system, features, theta0, Q, R, s0)
-    if not np.isfinite(step_size) or step_size < 0:
-        raise ValueError(f"step_size must be finite and >= 0, got {step_size!r}")
-    sig = _positive(sigma, "sigma")
-    n_updates, k = _horizon(n_updates), _horizon(n_episodes)
-    if k < 2:
-        raise ValueError(f"n_episodes must be >= 2, got {n_episodes!r}")
+    sig, k = _learning_args(step_size, sigma, n_episodes)
+    n_updates = _horizon(n_updates)
     if episode_steps is None:
         if not hasattr(features, "n_steps"):
             raise TypeError("episode_steps is required for features without n_steps")
@@ -424,12 +430,8 @@ def run_reinforce_online(
         If the trajectory diverges (lower ``step_size`` or ``sigma``).
     """
     theta, s = _setup(system, features, theta0, Q, R, s0)
-    if not np.isfinite(step_size) or step_size < 0:
-        raise ValueError(f"step_size must be finite and >= 0, got {step_size!r}")
-    sig = _positive(sigma, "sigma")
-    n_total, k, steps = _horizon(n_steps), _horizon(n_episodes), _horizon(episode_steps)
-    if k < 2:
-        raise ValueError(f"n_episodes must be >= 2, got {n_episodes!r}")
+    sig, k = _learning_args(step_size, sigma, n_episodes)
+    n_total, steps = _horizon(n_steps), _horizon(episode_steps)
     rng = np.random.default_rng(seed)
     n, m = system.n_states, system.n_controls
     states, controls = np.empty((n_total + 1, n)), np.empty((n_total, m))
