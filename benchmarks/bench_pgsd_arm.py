@@ -7,36 +7,48 @@ ellipse, one lap = 500 steps = 4 s), converted to joint space by IK; features
 ``C = eᵀ Q e`` with Q = diag(1, 1, 0.01, 0.01), R = 0; S = each joint's angle and
 velocity rows to its own torque, + sign; H = 5.
 
-Methods, each online over 2000 steps (4 laps) from the PD controller θ_PD
-(``ArmFeatures.pd_theta`` with the inverse-dynamics feedforward fit):
+Methods, each online over 2000 steps (4 laps) from the PD controller θ_PD. The paper
+initialises every learner from "an initial PD controller": ``--start pd`` (default) is
+that, ``ArmFeatures.pd_theta()`` (kp = 40, kd = 8 per joint, no feedforward: gravity
+alone leaves it 0.3 rad off). ``--start pd+ff`` adds the least-squares fit of the
+inverse-dynamics feedforward (``pd_theta(ff)``): a much stronger start, whose cost is
+already within 10x of TV-LQR's, so it measures the last stretch of learning.
 
 - PGSD: ``run_online`` with ``SignedDerivative(S, Q, R, 5)``;
 - true-gradient PG: the same loop with ``ModelGradient(Q, R, 5)`` (exact closed-loop
-  CasADi Jacobians in place of S);
+  CasADi Jacobians in place of S: the paper's, whose Jacobians are taken "assuming we are
+  following the policy θ"); "(open loop)": ``closed_loop=False``, the open-loop ∂s/∂u;
 - PD: θ_PD fixed;
 - TV-LQR: ``tracking_lqr`` about the 4-lap reference with the exact linearisation
   (R_lqr = 1e-6 I): the model-based lower bound;
-- REINFORCE with resets to observed states (parameter noise, K = 8 episodes of 50 steps).
+- REINFORCE with resets to observed states (parameter noise, K = 8 episodes of 50 steps
+  per update, restarted from the ongoing nominal trajectory's current state);
+- REINFORCE without resets (``run_reinforce_online``): the K = 8 episodes of 50 steps are
+  consecutive pieces of the one ongoing trajectory, each with its own perturbed θ.
 
 Noise: each evaluation seed gives one torque-noise stream ξ, shared by every
 method (common random numbers: none of them explores). Step sizes: a factor-2
-grid per learner, 2000 steps on each of 3 tuning seeds (disjoint from the
-evaluation seeds); the chosen α has the lowest mean final-lap cost over the
-tuning seeds among those that never diverged; the largest stable α is the
+grid per learner (and for REINFORCE also σ ∈ {0.05, 0.2}), 2000 steps on each of 3
+tuning seeds (disjoint from the evaluation seeds); the chosen α has the lowest mean
+final-lap cost over the tuning seeds among those that never diverged; the largest stable α is the
 largest grid value that did not diverge on any tuning seed (divergence: a
-non-finite state, or a final-lap cost > 10x PD's). Stability check: PGSD and
+non-finite state, a final-lap cost > 10x PD's, or a final θ that, frozen, costs
+> 10x PD's on a fresh lap). Stability check: PGSD and
 true-gradient PG at half the largest stable α on every evaluation seed.
 
 Reported: cost per lap (mean ± 95% t-interval over seeds of the mean per-step cost
 of the lap); per seed the reduction vs PD of the mean step cost over the 250 steps
 ending at step 250 and at step 2000 (same noise); the frozen final θ's cost on 2
 fresh laps (new noise) vs PD on the same laps; PGSD final-lap / true-gradient
-final-lap (median, max over seeds); PGSD / LQR final lap; and the sign-matrix
-validation (Theorem 1: ∂s_{t+h+1}/∂u_t = D (S + E_{t,h})) along the PGSD runs'
-real closed-loop trajectories, with where ‖E‖ grows.
+final-lap (median, max over seeds); PGSD / LQR final lap; REINFORCE / PGSD final lap;
+and the sign-matrix validation (Theorem 1: ∂s_{t+h+1}/∂u_t = D (S + E_{t,h})) along the PGSD runs'
+real closed-loop trajectories, with where ‖E‖ grows: the fraction of S's entries whose
+sign the exact Jacobian shares (the issue's "sign of S's dominant entry", target ≥ 99%)
+and, stricter, the fraction of rows whose largest entry is S's.
 
 Run:  python benchmarks/bench_pgsd_arm.py            (full: 10 seeds, ~2-4 min on 2 cores)
       python benchmarks/bench_pgsd_arm.py --quick    (3 seeds, 1 lap: a smoke run)
+      python benchmarks/bench_pgsd_arm.py --start pd+ff  (from PD + fitted feedforward)
       python benchmarks/bench_pgsd_arm.py --plot DIR (also write learning-curve and
                                                       sign-validation PNGs to DIR)
 """
@@ -70,6 +82,7 @@ from fepg.gradients import (  # noqa: E402
     step_costs,
     validate_sign_matrix,
 )
+from fepg.gradients._reinforce import run_reinforce_online  # noqa: E402
 from fepg.systems import (  # noqa: E402
     LissajousPath,
     TwoLinkArm,
@@ -91,10 +104,17 @@ TUNE_SEEDS = (1001, 1002, 1003)
 FRESH_OFFSET = 10_000  # fresh-noise seed = FRESH_OFFSET + evaluation seed
 FRESH_LAPS = 2
 DIVERGE_FACTOR = 10.0
-GRIDS = {
-    "PGSD": 0.025 * 2.0 ** np.arange(9),  # 0.025 .. 6.4
-    "true-gradient PG": 25.0 * 2.0 ** np.arange(9),  # 25 .. 6400
-    "REINFORCE (resets)": 0.005 * 2.0 ** np.arange(7),  # 0.005 .. 0.32
+REINFORCE_SIGMAS = (0.05, 0.2)
+GRIDS = {  # (α, σ): σ is the parameter noise of REINFORCE, unused by the others
+    "PGSD": [(a, None) for a in 0.025 * 2.0 ** np.arange(9)],  # 0.025 .. 6.4
+    "true-gradient PG": [(a, None) for a in 25.0 * 2.0 ** np.arange(9)],  # 25 .. 6400
+    "true-gradient PG (open loop)": [(a, None) for a in 25.0 * 2.0 ** np.arange(9)],
+    "REINFORCE (resets)": [
+        (a, sg) for sg in REINFORCE_SIGMAS for a in 0.0025 * 2.0 ** np.arange(8)
+    ],  # α 0.0025 .. 0.32
+    "REINFORCE (no resets)": [
+        (a, sg) for sg in REINFORCE_SIGMAS for a in 0.0025 * 2.0 ** np.arange(8)
+    ],
 }
 TARGETS = {
     "reduction_final": 0.90,
@@ -103,21 +123,32 @@ TARGETS = {
     "tg_median": 1.25,
     "tg_max": 1.5,
     "lqr": 10.0,
+    "reinforce_resets": 1.5,
+    "reinforce_no_resets": 10.0,
+    "support_sign": 0.99,
 }
+STARTS = ("pd", "pd+ff")
 
 _SETUP: dict = {}
 
 
 # == set-up (built once per process) =========================================================
-def setup() -> dict:
-    """Arm, features, θ_PD, the multi-lap reference and feedforward (cached per process)."""
+def setup(start: str = "pd") -> dict:
+    """Arm, features, θ_PD, the multi-lap reference and feedforward (cached per process).
+
+    ``start`` ("pd" or "pd+ff") picks θ_PD on the first call of a process; later calls
+    return the cache.
+    """
     if not _SETUP:
+        if start not in STARTS:
+            raise ValueError(f"start must be one of {STARTS}, got {start!r}")
         arm = TwoLinkArm()
         n_max = 4 * LAP + FRESH_LAPS * LAP + 1
         ref = joint_reference(arm, LissajousPath(), arm.dt * np.arange(n_max))
         ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)
         feat = ArmFeatures(q=ref.q[:LAP], qd=ref.qd[:LAP], qdd=ref.qdd[:LAP], dt=arm.dt)
-        _SETUP.update(arm=arm, ref=ref, ff=ff, feat=feat, theta_pd=feat.pd_theta(ff[:LAP]))
+        theta_pd = feat.pd_theta(ff[:LAP] if start == "pd+ff" else None)
+        _SETUP.update(arm=arm, ref=ref, ff=ff, feat=feat, theta_pd=theta_pd, start=start)
         _SETUP["lqr"] = {}
     return _SETUP
 
@@ -127,6 +158,8 @@ def estimator(method: str):
         return SignedDerivative(S_ARM, Q_ARM, R_ARM, H)
     if method == "true-gradient PG":
         return ModelGradient(Q_ARM, R_ARM, H)
+    if method == "true-gradient PG (open loop)":
+        return ModelGradient(Q_ARM, R_ARM, H, closed_loop=False)
     raise ValueError(method)
 
 
@@ -156,10 +189,13 @@ def lqr_costs(n_steps: int, seed: int) -> np.ndarray:
     return step_costs(states[:-1], controls, st["ref"].states[:n_steps], Q_ARM, R_ARM)
 
 
-def learn(method: str, alpha: float, n_steps: int, seed: int):
-    """One online run; None if it diverged (non-finite state or controls)."""
+def learn(method: str, setting: tuple, n_steps: int, seed: int):
+    """One online run with setting (α, σ); None if it diverged (non-finite state or controls)."""
+    alpha, sigma = setting
     if method == "REINFORCE (resets)":
-        return run_reinforce_resets(alpha, n_steps, seed)
+        return run_reinforce_resets(alpha, sigma, n_steps, seed)
+    if method == "REINFORCE (no resets)":
+        return run_reinforce_no_resets(alpha, sigma, n_steps, seed)
     st = setup()
     try:
         with np.errstate(all="ignore"):
@@ -181,17 +217,17 @@ def learn(method: str, alpha: float, n_steps: int, seed: int):
 # "resets to observed states" variant); the nominal trajectory then advances L steps with
 # the updated θ. Its per-step cost is the nominal rollout's, so the time axis matches the
 # online learners (REINFORCE additionally uses K·L simulated steps per update).
-REINFORCE_EPISODES, REINFORCE_STEPS, REINFORCE_SIGMA = 8, 50, 0.05
+REINFORCE_EPISODES, REINFORCE_STEPS = 8, 50
 
 
-def run_reinforce_resets(alpha: float, n_steps: int, seed: int):
+def run_reinforce_resets(alpha: float, sigma: float, n_steps: int, seed: int):
     """Per-step costs (n_steps,) and final θ, or None if it diverged."""
     st = setup()
     try:
         with np.errstate(all="ignore"):
             rec = run_reinforce(
                 st["arm"], st["feat"], st["theta_pd"], Q=Q_ARM, R=R_ARM, step_size=float(alpha),
-                sigma=REINFORCE_SIGMA, n_updates=n_steps // REINFORCE_STEPS,
+                sigma=sigma, n_updates=n_steps // REINFORCE_STEPS,
                 n_episodes=REINFORCE_EPISODES, episode_steps=REINFORCE_STEPS, resets=True,
                 seed=seed,
             )  # fmt: skip
@@ -203,20 +239,49 @@ def run_reinforce_resets(alpha: float, n_steps: int, seed: int):
     return LearningRecord(costs, costs, rec.thetas, rec.states, rec.controls)
 
 
-LEARNERS = ("PGSD", "true-gradient PG", "REINFORCE (resets)")
+# REINFORCE without resets: the same K and L, but the episodes are consecutive pieces of
+# the one ongoing trajectory (no simulator, no restarts); its cost is that trajectory's.
+def run_reinforce_no_resets(alpha: float, sigma: float, n_steps: int, seed: int):
+    """The ongoing trajectory's record, or None if it diverged."""
+    st = setup()
+    try:
+        with np.errstate(all="ignore"):
+            rec = run_reinforce_online(
+                st["arm"], st["feat"], st["theta_pd"], Q=Q_ARM, R=R_ARM, step_size=float(alpha),
+                sigma=sigma, n_steps=n_steps, n_episodes=REINFORCE_EPISODES,
+                episode_steps=REINFORCE_STEPS, seed=seed,
+            )  # fmt: skip
+    except (FloatingPointError, ValueError):
+        return None
+    return rec if np.all(np.isfinite(rec.costs)) else None
+
+
+LEARNERS = (
+    "PGSD",
+    "true-gradient PG",
+    "true-gradient PG (open loop)",
+    "REINFORCE (resets)",
+    "REINFORCE (no resets)",
+)
+REINFORCES = LEARNERS[3:]
 
 
 # == jobs (run in worker processes) ==========================================================
 def tune_job(args):
-    method, alpha, seed, n_steps = args
+    method, setting, seed, n_steps = args
     n_laps = n_steps // LAP
     pd_final = policy_costs(setup()["theta_pd"], n_steps, seed)[-LAP:].mean()
-    rec = learn(method, alpha, n_steps, seed)
+    rec = learn(method, setting, n_steps, seed)
     if rec is None:
-        return method, alpha, seed, np.inf, True
+        return method, setting, seed, np.inf, True
     final = rec.costs[-LAP:].mean() if n_laps else rec.costs.mean()
     diverged = not np.isfinite(final) or final > DIVERGE_FACTOR * pd_final
-    return method, alpha, seed, float(final), bool(diverged)
+    # the learned θ must also hold up frozen, on a fresh lap from the lap start
+    fresh_seed = FRESH_OFFSET + seed
+    pd_fresh = policy_costs(setup()["theta_pd"], LAP, fresh_seed).mean()
+    frozen = policy_costs(rec.theta, LAP, fresh_seed).mean()
+    diverged = diverged or not np.isfinite(frozen) or frozen > DIVERGE_FACTOR * pd_fresh
+    return method, setting, seed, float(final), bool(diverged)
 
 
 def eval_job(args):
@@ -240,6 +305,8 @@ def eval_job(args):
         out["fresh"][method] = policy_costs(rec.theta, n_fresh, fresh_seed).mean()
         if method == "PGSD":
             out["validation_traj"] = (rec.states, rec.controls)
+        if method in REINFORCES:  # the stability target is PGSD's (and TG's) only
+            continue
         half = learn(method, half_alphas[method], n_steps, seed)
         out["half"][method] = np.nan if half is None else float(half.costs[-LAP:].mean())
         out["fresh"][method + " @ α_max/2"] = (
@@ -255,6 +322,11 @@ def t_interval(x: np.ndarray) -> tuple[float, float]:
     n = x.shape[0]
     half = stats.t.ppf(0.975, n - 1) * x.std(0, ddof=1) / np.sqrt(n) if n > 1 else np.nan
     return float(x.mean(0)), float(half)
+
+
+def setting_label(setting: tuple) -> str:
+    alpha, sigma = setting
+    return f"α = {alpha:g}" + ("" if sigma is None else f", σ = {sigma:g}")
 
 
 def window(costs: np.ndarray, end: int) -> float:
@@ -299,8 +371,10 @@ def report_validation(jac, v, vh, q2, cond, n_runs: int) -> None:
     )
     print(f"  ε = max ‖E‖₂          {v.epsilon:.3f}")
     print(f"  median ‖E‖₂           {v.median:.3f}")
+    print(f"  sign of S's entry right {v.support_sign_fraction:.4f}   per row (q1, q2, q̇1, q̇2): "
+          f"{np.array2string(v.support_row_fraction, precision=4)}")  # fmt: skip
     print(f"  dominant-sign fraction {v.sign_fraction:.3f}   per row (q1, q2, q̇1, q̇2): "
-          f"{np.array2string(v.row_fraction, precision=3)}")  # fmt: skip
+          f"{np.array2string(v.row_fraction, precision=3)} (largest entry is S's)")  # fmt: skip
     print(f"  D                     {np.array2string(v.scale, precision=5)}")
     print(f"  ‖J − D S‖_F / ‖J‖_F   {v.relative_error:.3f}")
     print(f"  per-horizon D: ε = {vh.epsilon:.3f}, median ‖E‖₂ = {vh.median:.3f}")
@@ -333,6 +407,10 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="3 seeds, 1 lap")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--plot", metavar="DIR", help="write PNGs of the results to DIR")
+    parser.add_argument(
+        "--start", choices=STARTS, default="pd",
+        help="initial controller: pure PD (the paper's) or PD + fitted feedforward",
+    )  # fmt: skip
     args = parser.parse_args()
     n_laps = 1 if args.quick else 4
     n_steps = n_laps * LAP
@@ -343,14 +421,16 @@ def main() -> None:
         f"date {datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')}, "
         f"Python {platform.python_version()}, numpy {np.__version__}, jobs {args.jobs}, "
         f"{'--quick' if args.quick else 'full'}: {len(seeds)} evaluation seeds {seeds}, "
-        f"{n_steps} steps ({n_laps} lap(s) of {LAP}), H = {H}"
+        f"{n_steps} steps ({n_laps} lap(s) of {LAP}), H = {H}, start {args.start}"
     )
 
-    with ProcessPoolExecutor(max_workers=args.jobs, initializer=setup) as pool:
+    with ProcessPoolExecutor(
+        max_workers=args.jobs, initializer=setup, initargs=(args.start,)
+    ) as pool:
         # -- step sizes ----------------------------------------------------------------
         jobs = [(m, a, s, n_steps) for m in LEARNERS for a in GRIDS[m] for s in TUNE_SEEDS]
         tune = list(pool.map(tune_job, jobs))
-        alphas, largest = {}, {}
+        alphas, half = {}, {}
         print(f"\n## Step-size tuning: tuning seeds {TUNE_SEEDS}, final-lap cost per step x1e4")
         for m in LEARNERS:
             rows = {a: [r for r in tune if r[0] == m and r[1] == a] for a in GRIDS[m]}
@@ -359,17 +439,25 @@ def main() -> None:
             if not stable:
                 raise SystemExit(f"{m}: every step size of the grid diverged")
             alphas[m] = min(stable, key=lambda a: mean_final[a])
-            largest[m] = max(stable)
-            cells = "  ".join(
-                f"{a:g}:{'div' if a not in stable else f'{mean_final[a] * 1e4:.2f}'}"
-                for a in GRIDS[m]
-            )
+            # the largest stable α at the chosen σ (the grid is ordered by α within σ)
+            same_sigma = [a for a in GRIDS[m] if a[1] == alphas[m][1]]
+            largest = max((a for a in stable if a[1] == alphas[m][1]), key=lambda a: a[0])
+            half[m] = (largest[0] / 2, largest[1])
+            for sg in sorted({a[1] for a in GRIDS[m]}, key=lambda x: -1 if x is None else x):
+                cells = "  ".join(
+                    f"{a[0]:g}:{'div' if a not in stable else f'{mean_final[a] * 1e4:.2f}'}"
+                    for a in GRIDS[m]
+                    if a[1] == sg
+                )
+                label = m if sg is None else f"{m}, σ = {sg:g}"
+                print(f"  {label:36s} {cells}")
             top = (
-                " (top of the grid: the true limit is higher)" if largest[m] == GRIDS[m][-1] else ""
+                " (top of the grid: the true limit is higher)" if largest == same_sigma[-1] else ""
             )
-            print(f"  {m:17s} {cells}")
-            print(f"  {'':17s} chosen α = {alphas[m]:g}; largest stable α = {largest[m]:g}{top}")
-        half = {m: largest[m] / 2 for m in LEARNERS}
+            print(
+                f"  {'':36s} chosen {setting_label(alphas[m])}; largest stable "
+                f"α = {largest[0]:g}{top}"
+            )
 
         # -- evaluation ---------------------------------------------------------------
         results = list(pool.map(eval_job, [(s, n_steps, alphas, half) for s in seeds]))
@@ -379,14 +467,14 @@ def main() -> None:
     print(
         "\n## Cost per lap: mean per-step cost of the lap, mean ± 95% t-interval over seeds, x1e4"
     )
-    print(f"  {'method':17s} " + "  ".join(f"{'lap ' + str(i + 1):>14s}" for i in range(n_laps)))
+    print(f"  {'method':28s} " + "  ".join(f"{'lap ' + str(i + 1):>14s}" for i in range(n_laps)))
     for m in methods:
         per_lap = costs[m].reshape(len(seeds), n_laps, LAP).mean(-1)
         cells = []
         for i in range(n_laps):
             mu, hw = t_interval(per_lap[:, i])
             cells.append(f"{mu * 1e4:6.3f} ± {hw * 1e4:5.3f}")
-        print(f"  {m:17s} " + "  ".join(cells))
+        print(f"  {m:28s} " + "  ".join(cells))
 
     # -- per seed --------------------------------------------------------------------
     early, late = min(WINDOW, n_steps), n_steps
@@ -398,10 +486,12 @@ def main() -> None:
     header = (
         f"  {'seed':>4s}  {'PGSD@' + str(early):>9s} {'PGSD@' + str(late):>10s} "
         f"{'TG@' + str(early):>8s} {'TG@' + str(late):>8s}  {'PGSD frozen':>11s} "
-        f"{'TG frozen':>9s}  {'PGSD/TG':>7s} {'PGSD/LQR':>8s} {'LQR@' + str(late):>9s}"
+        f"{'TG frozen':>9s}  {'PGSD/TG':>7s} {'PGSD/LQR':>8s} {'LQR@' + str(late):>9s}  "
+        f"{'RF(resets)/PGSD':>15s} {'RF(none)/PGSD':>13s}"
     )
     print(header)
-    red = {k: [] for k in ("p_e", "p_l", "t_e", "t_l", "p_f", "t_f", "ptg", "plqr", "l_l")}
+    keys = ("p_e", "p_l", "t_e", "t_l", "p_f", "t_f", "ptg", "plqr", "l_l", "rr", "rn")
+    red = {k: [] for k in keys}
     for r in results:
         c = r["costs"]
         pd_e, pd_l = window(c["PD"], early), window(c["PD"], late)
@@ -415,45 +505,61 @@ def main() -> None:
             "ptg": c["PGSD"][-LAP:].mean() / c["true-gradient PG"][-LAP:].mean(),
             "plqr": c["PGSD"][-LAP:].mean() / c["TV-LQR"][-LAP:].mean(),
             "l_l": 1 - window(c["TV-LQR"], late) / pd_l,
+            # a diverged REINFORCE run (NaN costs) counts as infinitely worse
+            "rr": np.nan_to_num(
+                c["REINFORCE (resets)"][-LAP:].mean() / c["PGSD"][-LAP:].mean(), nan=np.inf
+            ),
+            "rn": np.nan_to_num(
+                c["REINFORCE (no resets)"][-LAP:].mean() / c["PGSD"][-LAP:].mean(), nan=np.inf
+            ),
         }
         for k, x in vals.items():
             red[k].append(x)
         print(
             f"  {r['seed']:4d}  {pct(vals['p_e'], 9)} {pct(vals['p_l'], 10)} {pct(vals['t_e'], 8)} "
             f"{pct(vals['t_l'], 8)}  {pct(vals['p_f'], 11)} {pct(vals['t_f'], 9)}  "
-            f"{vals['ptg']:7.3f} {vals['plqr']:8.2f} {pct(vals['l_l'], 9)}"
+            f"{vals['ptg']:7.3f} {vals['plqr']:8.2f} {pct(vals['l_l'], 9)}  "
+            f"{vals['rr']:15.1f} {vals['rn']:13.1f}"
         )
     red = {k: np.array(v) for k, v in red.items()}
     print(
         f"  {'min':>4s}  {pct(red['p_e'].min(), 9)} {pct(red['p_l'].min(), 10)} "
         f"{pct(red['t_e'].min(), 8)} {pct(red['t_l'].min(), 8)}  {pct(red['p_f'].min(), 11)} "
-        f"{pct(red['t_f'].min(), 9)}  {'':7s} {'':8s} {pct(red['l_l'].min(), 9)}"
+        f"{pct(red['t_f'].min(), 9)}  {'':7s} {'':8s} {pct(red['l_l'].min(), 9)}  "
+        f"{red['rr'].min():15.1f} {red['rn'].min():13.1f}"
     )
     print(f"  PGSD final / true-gradient final: median {np.median(red['ptg']):.3f}, "
           f"max {red['ptg'].max():.3f}; PGSD / LQR final lap: median "
           f"{np.median(red['plqr']):.2f}, max {red['plqr'].max():.2f}")  # fmt: skip
     print(f"  frozen final θ on {FRESH_LAPS} fresh laps, mean step cost x1e4 (mean ± 95% CI):")
-    for m in ("PD", *LEARNERS, *(f"{m} @ α_max/2" for m in LEARNERS), "TV-LQR"):
-        v = np.array([r["fresh"][m] for r in results])
+    stepped = [m for m in LEARNERS if m not in REINFORCES]
+    for m in ("PD", *LEARNERS, *(f"{m} @ α_max/2" for m in stepped), "TV-LQR"):
+        v = np.array([r["fresh"].get(m, np.nan) for r in results])
         pd_v = np.array([r["fresh"]["PD"] for r in results])
         bad = ~np.isfinite(v) | (v > DIVERGE_FACTOR * pd_v)
         mu, hw = t_interval(v[~bad]) if np.sum(~bad) > 1 else (np.nan, np.nan)
         print(
-            f"    {m:27s} {mu * 1e4:8.3f} ± {hw * 1e4:6.3f} over {int((~bad).sum())} seeds; "
+            f"    {m:40s} {mu * 1e4:8.3f} ± {hw * 1e4:6.3f} over {int((~bad).sum())} seeds; "
             f"diverged (> {DIVERGE_FACTOR:g}x PD or non-finite) on {int(bad.sum())}/{len(v)}"
         )
 
     # -- stability ---------------------------------------------------------------------
     print("\n## Stability at half the largest stable step size (every evaluation seed)")
-    for m in LEARNERS:
-        finals = np.array([r["half"][m] for r in results])
+    for m in stepped:
+        finals = np.array([r["half"].get(m, np.nan) for r in results])
         pd_final = np.array([r["costs"]["PD"][-LAP:].mean() for r in results])
         bad = ~np.isfinite(finals) | (finals > DIVERGE_FACTOR * pd_final)
         print(
-            f"  {m:17s} α = {half[m]:g}: diverged on {int(bad.sum())}/{len(finals)} seeds; "
+            f"  {m:28s} {setting_label(half[m])}: "
+            f"diverged on {int(bad.sum())}/{len(finals)} seeds; "
             f"final-lap cost x1e4 median {np.nanmedian(finals) * 1e4:.3f}, "
             f"max {np.nanmax(finals) * 1e4:.3f} (PD {np.median(pd_final) * 1e4:.3f})"
         )
+
+    # -- sign validation --------------------------------------------------------------
+    trajectories = [r["validation_traj"] for r in results if "validation_traj" in r]
+    jac, v, vh, q2, cond, jac0 = sign_validation(trajectories)
+    report_validation(jac, v, vh, q2, cond, len(trajectories))
 
     # -- targets -----------------------------------------------------------------------
     print("\n## Issue-5 targets (PGSD)")
@@ -489,14 +595,25 @@ def main() -> None:
             plqr.max() <= TARGETS["lqr"],
             f"max {plqr.max():.2f}, median {np.median(plqr):.2f}",
         ),
+        (
+            "REINFORCE with resets ends ≥ 1.5x PGSD (every seed)",
+            red["rr"].min() >= TARGETS["reinforce_resets"],
+            f"min {red['rr'].min():.1f}, median {np.median(red['rr']):.1f}",
+        ),
+        (
+            "REINFORCE without resets ends ≥ 10x PGSD (every seed)",
+            red["rn"].min() >= TARGETS["reinforce_no_resets"],
+            f"min {red['rn'].min():.1f}, median {np.median(red['rn']):.1f}",
+        ),
+        (
+            "sign of S's entry matches the exact Jacobian ≥ 99%",
+            v.support_sign_fraction >= TARGETS["support_sign"],
+            f"{v.support_sign_fraction:.4f} (rows {np.round(v.support_row_fraction, 4)})",
+        ),
     ]
     for name, ok, detail in rows:
-        print(f"  {met(bool(ok)):6s}  {name:48s} {detail}")
+        print(f"  {met(bool(ok)):6s}  {name:54s} {detail}")
 
-    # -- sign validation --------------------------------------------------------------
-    trajectories = [r["validation_traj"] for r in results if "validation_traj" in r]
-    jac, v, vh, q2, cond, jac0 = sign_validation(trajectories)
-    report_validation(jac, v, vh, q2, cond, len(trajectories))
     print(f"\nwall time {time.perf_counter() - t_start:.1f} s")
 
     if args.plot:

@@ -524,8 +524,9 @@ def plot_sign_validation(
     ax.set_xlabel("time t")
     ax.set_ylim(bottom=0.0)
     ax.set_title(
-        f"Theorem 1 residual: median ‖E‖ = {validation.median:.3g}, "
-        f"dominant-sign fraction {validation.sign_fraction:.2f}",
+        f"Theorem 1 residual: median ‖E‖ = {validation.median:.3g}; S's signs right "
+        f"{validation.support_sign_fraction:.2f}, S's entry the row's largest "
+        f"{validation.sign_fraction:.2f}",
         fontsize="medium",
     )
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="x-small", frameon=False)
