@@ -9,10 +9,12 @@
 - Policy Gradient with the Signed Derivative (DESIGN.md §6): :func:`validate_sign_matrix`,
   :func:`control_gradients`, :class:`SignedDerivative`, :class:`ModelGradient` (the true
   gradient from exact Jacobians), :class:`ArmFeatures`, :func:`run_online`,
-  :func:`run_episodic`.
+  :func:`run_episodic`; the car's :class:`CarFeatures` and :class:`ControlCost`.
 """
 
 from ._arm_features import ARM_SIGN_MATRIX, ARM_STATE_WEIGHTS, ARM_TERMS, ArmFeatures
+from ._car_features import CAR_FEATURE_NAMES, CAR_SIGN_MATRIX, CarFeatures
+from ._control_costs import ControlCost
 from ._estimators import (
     FreeEnergy,
     GradientEstimate,
@@ -49,7 +51,11 @@ __all__ = [
     "ARM_SIGN_MATRIX",
     "ARM_STATE_WEIGHTS",
     "ARM_TERMS",
+    "CAR_FEATURE_NAMES",
+    "CAR_SIGN_MATRIX",
     "ArmFeatures",
+    "CarFeatures",
+    "ControlCost",
     "FreeEnergy",
     "GradientEstimate",
     "JumpRecord",

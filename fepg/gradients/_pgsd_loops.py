@@ -1,4 +1,15 @@
-"""PGSD learning loops: receding-horizon online updates and episodic updates."""
+"""PGSD learning loops: receding-horizon online updates and episodic updates.
+
+Both loops take an optional ``control_cost`` (e.g. :class:`ControlCost`: controls out of
+range, controls changing too fast). Its gradient w.r.t. each u_t is exact (it needs no
+model), so it is added, halved like the quadratic terms of :func:`control_gradients`, to
+``∇_{u_t} J`` of either estimator (:class:`SignedDerivative` or :class:`ModelGradient`)::
+
+    G ← G + (1/H) Σ_t φ(s_t, t) (½ ∂c/∂u_t)ᵀ         (masked entries stay zero)
+
+Only the direct dependence of the control cost on u_t is differentiated (as for the
+``R u_t`` term of PGSD), not its dependence through later states and the policy.
+"""
 
 from __future__ import annotations
 
@@ -11,6 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fepg.systems import multi_step_jacobians
 
+from ._control_costs import ControlCost
 from ._signed import (
     ModelGradient,
     SignedDerivative,
@@ -64,14 +76,50 @@ def _check_theta(theta0: ArrayLike, d: int, m: int) -> NDArray[np.float64]:
     return th
 
 
-def _window_gradient(system, estimator, features, theta, s, u, ref, phi, xi, t0, mask):
+def _closed_loop_a(system, features, theta, s, a, b, t0):
+    """``A_k + B_k θᵀ ∂φ/∂s`` with a constant or (features.state_jacobian_varies) per-step ∂φ/∂s."""
+    if getattr(features, "state_jacobian_varies", False):
+        times = t0 + system.dt * np.arange(a.shape[0])
+        dphi = np.asarray(features.state_jacobian(s, times))  # (T, d, n)
+        return a + b @ np.einsum("dm,tdn->tmn", theta, dphi)
+    return a + b @ (theta.T @ features.state_jacobian())
+
+
+def _control_cost_term(control_cost, u, phi, previous, horizon, mask):
+    """``(1/H) Σ_t φ_t (½ ∂c/∂u_t)ᵀ`` flattened (d m,), masked."""
+    g = 0.5 * control_cost.gradient(u, previous)
+    return apply_mask(phi.T @ g / horizon, mask).ravel()
+
+
+def _window_gradient(
+    system, estimator, features, theta, s, u, ref, phi, xi, t0, mask, control_cost=None, prev=None
+):
     if isinstance(estimator, SignedDerivative):
-        return estimator(s, u, ref, phi, mask).gradient
-    a, b = system.jacobians(s[:-1], u, xi, t0)
-    if estimator.closed_loop:
-        a = a + b @ (theta.T @ features.state_jacobian())
-    jac = multi_step_jacobians(a, b, estimator.horizon)
-    return estimator(s, u, ref, phi, jac, mask).gradient
+        grad = estimator(s, u, ref, phi, mask).gradient
+    else:
+        a, b = system.jacobians(s[:-1], u, xi, t0)
+        if estimator.closed_loop:
+            a = _closed_loop_a(system, features, theta, s[:-1], a, b, t0)
+        jac = multi_step_jacobians(a, b, estimator.horizon)
+        grad = estimator(s, u, ref, phi, jac, mask).gradient
+    if control_cost is not None:
+        grad = grad + _control_cost_term(control_cost, u, phi, prev, estimator.horizon, mask)
+    return grad
+
+
+def _check_control_cost(control_cost, m):
+    if control_cost is None:
+        return None
+    if not hasattr(control_cost, "gradient") or not hasattr(control_cost, "values"):
+        raise TypeError(
+            "control_cost must be a ControlCost (with values() and gradient()), got "
+            f"{type(control_cost).__name__}"
+        )
+    if getattr(control_cost, "n_controls", m) != m:
+        raise ValueError(
+            f"control_cost is for {control_cost.n_controls} controls, the system has {m}"
+        )
+    return control_cost
 
 
 def _setup(system, features, theta0, estimator, step_size, s0, mask):
@@ -105,6 +153,7 @@ def run_online(
     exploration: float = 0.0,
     mask: ArrayLike | None = None,
     s0: ArrayLike | None = None,
+    control_cost: ControlCost | None = None,
 ) -> LearningRecord:
     """Receding-horizon PGSD (or true-gradient PG) along one ongoing trajectory.
 
@@ -119,7 +168,9 @@ def run_online(
         E.g. :class:`fepg.systems.TwoLinkArm`.
     features : ArmFeatures or object
         Callable ``φ(s, t) -> (d,)`` with ``targets(t) -> s*`` (n,) (and
-        ``state_jacobian()`` (d, n) for a closed-loop :class:`ModelGradient`).
+        ``state_jacobian()`` (d, n) for a closed-loop :class:`ModelGradient`; with
+        ``state_jacobian_varies = True``, e.g. :class:`CarFeatures`,
+        ``state_jacobian(states, times)`` (T, d, n) is called per window instead).
     theta0 : array_like, shape (d, m)
     estimator : SignedDerivative or ModelGradient
         Carries S (or uses the system's exact Jacobians), Q, R and H.
@@ -133,13 +184,19 @@ def run_online(
     mask : array_like of bool, shape (d, m), optional
     s0 : array_like, shape (n,), optional
         Initial state; the reference's first state by default.
+    control_cost : ControlCost, optional
+        Extra cost on the controls (range, rate of change); its exact gradient is
+        added to the estimator's (module docstring). The window's first control
+        has its change measured from the control before the window.
 
     Returns
     -------
     LearningRecord
-        Per-step ``costs`` C_k = e_kᵀ Q e_k + u_kᵀ R u_k (k = 0 .. n_steps − 1).
+        Per-step ``costs`` C_k = e_kᵀ Q e_k + u_kᵀ R u_k (+ the control cost c_k)
+        (k = 0 .. n_steps − 1); ``tracking`` is the e_kᵀ Q e_k part.
     """
     theta, s, mk = _setup(system, features, theta0, estimator, step_size, s0, mask)
+    cc = _check_control_cost(control_cost, system.n_controls)
     rng = np.random.default_rng(seed)
     h = estimator.horizon
     dt = system.dt
@@ -167,14 +224,17 @@ def run_online(
             w = slice(k + 1 - h, k + 2)
             wu = slice(k + 1 - h, k + 1)
             window = (states[w], controls[wu], refs[w], phis[wu], xis[wu])
+            prev = controls[k - h] if k >= h else None
             grad = _window_gradient(
-                system, estimator, features, theta, *window, (k + 1 - h) * dt, mk
+                system, estimator, features, theta, *window, (k + 1 - h) * dt, mk, cc, prev
             )
             theta = apply_mask(theta - step_size * grad.reshape(theta.shape), mk)
     thetas[-1] = theta
     zero_r = np.zeros((system.n_controls, system.n_controls))
     tracking = step_costs(states[:-1], controls, refs[:-1], estimator.Q, zero_r)
     costs = step_costs(states[:-1], controls, refs[:-1], estimator.Q, estimator.R)
+    if cc is not None:
+        costs = costs + cc.values(controls)
     return LearningRecord(costs, tracking, thetas, states, controls)
 
 
@@ -232,6 +292,7 @@ def run_episodic(
     exploration: float = 0.0,
     mask: ArrayLike | None = None,
     s0: ArrayLike | None = None,
+    control_cost: ControlCost | None = None,
 ) -> LearningRecord:
     """Episodic PGSD: roll out a whole trajectory with θ fixed, then one update.
 
@@ -244,15 +305,17 @@ def run_episodic(
     n_steps : int
         Steps per episode.
     Others
-        As :func:`run_online`.
+        As :func:`run_online` (``control_cost``: over the whole episode, u_0 without
+        a change term).
 
     Returns
     -------
     LearningRecord
-        ``costs`` (n_episodes,): mean step cost of each episode; ``states`` and
-        ``controls`` of the last episode.
+        ``costs`` (n_episodes,): mean step cost of each episode (with the control
+        cost); ``states`` and ``controls`` of the last episode.
     """
     theta, s_init, mk = _setup(system, features, theta0, estimator, step_size, s0, mask)
+    cc = _check_control_cost(control_cost, system.n_controls)
     rng = np.random.default_rng(seed)
     n_episodes, n_steps = _horizon(n_episodes), _horizon(n_steps)
     times = system.dt * np.arange(n_steps + 1)
@@ -267,9 +330,11 @@ def run_episodic(
         if not np.all(np.isfinite(states)):
             raise FloatingPointError(f"the state diverged in episode {e}; lower step_size")
         costs[e] = step_costs(states[:-1], controls, refs[:-1], estimator.Q, estimator.R).mean()
+        if cc is not None:
+            costs[e] += cc.values(controls).mean()
         tracking[e] = step_costs(states[:-1], controls, refs[:-1], estimator.Q, zero_r).mean()
         grad = _window_gradient(
-            system, estimator, features, theta, states, controls, refs, phis, xis, 0.0, mk
+            system, estimator, features, theta, states, controls, refs, phis, xis, 0.0, mk, cc
         )
         theta = apply_mask(theta - step_size * grad.reshape(theta.shape), mk)
         thetas.append(theta)
