@@ -74,3 +74,20 @@ def best_of_interleaved(cases: dict[str, Callable[[], object]], repeats: int) ->
             fn()
             best[name] = min(best[name], time.perf_counter() - t0)
     return best
+
+
+def t_interval(x: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """Mean and half-width of the t-interval at ``level`` over the first axis (runs)."""
+    from scipy import stats
+
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    if n < 2:
+        return float(x.mean(0)), float("nan")
+    half = stats.t.ppf(0.5 + level / 2, n - 1) * x.std(0, ddof=1) / np.sqrt(n)
+    return float(x.mean(0)), float(half)
+
+
+def met(ok: bool) -> str:
+    """A target's verdict as printed by the benchmarks."""
+    return "MET" if ok else "MISSED"

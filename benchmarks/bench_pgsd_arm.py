@@ -67,6 +67,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import numpy as np  # noqa: E402
+from _common import met, source_fingerprint, t_interval  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from fepg.gradients import (  # noqa: E402
@@ -316,14 +317,6 @@ def eval_job(args):
 
 
 # == statistics =============================================================================
-def t_interval(x: np.ndarray) -> tuple[float, float]:
-    """Mean and half-width of the 95% t-interval over the first axis."""
-    x = np.asarray(x, dtype=float)
-    n = x.shape[0]
-    half = stats.t.ppf(0.975, n - 1) * x.std(0, ddof=1) / np.sqrt(n) if n > 1 else np.nan
-    return float(x.mean(0)), float(half)
-
-
 def setting_label(setting: tuple) -> str:
     alpha, sigma = setting
     return f"α = {alpha:g}" + ("" if sigma is None else f", σ = {sigma:g}")
@@ -338,10 +331,6 @@ def pct(x: float, width: int) -> str:
     if not np.isfinite(x) or x < 1 - DIVERGE_FACTOR:
         return f"{'diverged':>{width}s}"
     return f"{x:{width}.1%}"
-
-
-def met(ok: bool) -> str:
-    return "MET" if ok else "MISSED"
 
 
 # == sign-matrix validation =================================================================
@@ -423,6 +412,7 @@ def main() -> None:
         f"{'--quick' if args.quick else 'full'}: {len(seeds)} evaluation seeds {seeds}, "
         f"{n_steps} steps ({n_laps} lap(s) of {LAP}), H = {H}, start {args.start}"
     )
+    print(f"fepg sources {source_fingerprint()}")
 
     with ProcessPoolExecutor(
         max_workers=args.jobs, initializer=setup, initargs=(args.start,)
