@@ -80,10 +80,10 @@ from fepg.gradients import (  # noqa: E402
     rollout_policy,
     run_online,
     run_reinforce,
+    run_reinforce_online,
     step_costs,
     validate_sign_matrix,
 )
-from fepg.gradients._reinforce import run_reinforce_online  # noqa: E402
 from fepg.systems import (  # noqa: E402
     LissajousPath,
     TwoLinkArm,

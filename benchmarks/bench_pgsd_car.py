@@ -67,6 +67,7 @@ from _common import met, source_fingerprint, t_interval  # noqa: E402
 
 from fepg.gradients import (  # noqa: E402
     CAR_SIGN_MATRIX,
+    CAR_STATE_WEIGHTS,
     CarFeatures,
     ControlCost,
     ModelGradient,
@@ -86,7 +87,7 @@ from fepg.systems import (  # noqa: E402
 )
 
 S_CAR = CAR_SIGN_MATRIX
-Q_CAR = np.array([1.0, 1.0, 0.1, 0.0, 0.0, 0.0])
+Q_CAR = CAR_STATE_WEIGHTS
 R_CAR = np.zeros(2)
 R_LQR = np.full(2, 0.01)
 H = 25

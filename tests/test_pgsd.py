@@ -30,10 +30,10 @@ from fepg.gradients import (
     run_episodic,
     run_online,
     run_reinforce,
+    run_reinforce_online,
     step_costs,
     validate_sign_matrix,
 )
-from fepg.gradients._reinforce import run_reinforce_online
 from fepg.systems import (
     LissajousPath,
     TwoLinkArm,

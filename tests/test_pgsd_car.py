@@ -11,6 +11,7 @@ import pytest
 
 from fepg.gradients import (
     CAR_SIGN_MATRIX,
+    CAR_STATE_WEIGHTS,
     CarFeatures,
     ControlCost,
     ModelGradient,
@@ -24,7 +25,7 @@ from fepg.gradients import (
 )
 from fepg.systems import RCCar, multi_step_jacobians
 
-Q_CAR = np.array([1.0, 1.0, 0.1, 0.0, 0.0, 0.0])  # as in benchmarks/bench_pgsd_car.py
+Q_CAR = CAR_STATE_WEIGHTS
 R_CAR = np.zeros(2)
 H = 25
 ALPHA_PGSD = 0.02  # chosen by the benchmark's tuning (see benchmarks/results/bench_pgsd_car.txt)

@@ -22,8 +22,8 @@ from fepg.gradients import (
     reinforce_estimate,
     reinforce_gradient,
     run_reinforce,
+    run_reinforce_online,
 )
-from fepg.gradients._reinforce import run_reinforce_online
 from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
 
 Q_ARM = ARM_STATE_WEIGHTS

@@ -13,7 +13,7 @@
 """
 
 from ._arm_features import ARM_SIGN_MATRIX, ARM_STATE_WEIGHTS, ARM_TERMS, ArmFeatures
-from ._car_features import CAR_FEATURE_NAMES, CAR_SIGN_MATRIX, CarFeatures
+from ._car_features import CAR_FEATURE_NAMES, CAR_SIGN_MATRIX, CAR_STATE_WEIGHTS, CarFeatures
 from ._control_costs import ControlCost
 from ._estimators import (
     FreeEnergy,
@@ -24,7 +24,13 @@ from ._estimators import (
 )
 from ._jump_sign import JumpRecord, jump_sign_update, learn_jump
 from ._pgsd_loops import LearningRecord, rollout_policy, run_episodic, run_online
-from ._reinforce import ReinforceRecord, reinforce_estimate, reinforce_gradient, run_reinforce
+from ._reinforce import (
+    ReinforceRecord,
+    reinforce_estimate,
+    reinforce_gradient,
+    run_reinforce,
+    run_reinforce_online,
+)
 from ._score import (
     SingularMeasureError,
     casadi_theta_jacobian,
@@ -53,6 +59,7 @@ __all__ = [
     "ARM_TERMS",
     "CAR_FEATURE_NAMES",
     "CAR_SIGN_MATRIX",
+    "CAR_STATE_WEIGHTS",
     "ArmFeatures",
     "CarFeatures",
     "ControlCost",
@@ -85,6 +92,7 @@ __all__ = [
     "run_episodic",
     "run_online",
     "run_reinforce",
+    "run_reinforce_online",
     "score_accumulator",
     "step_costs",
     "step_score",

@@ -63,9 +63,10 @@ The PD controller (θ = :meth:`pd_theta`; default gains k = (1, 1, 0.5, 0.5, 0.1
 
 follows the figure eight but not very well (as the paper's PD): the kinematic
 feedforward ignores tyre slip and the drag of the steered front tyre, the gains are
-moderate and nothing anticipates the path, so the car runs wide in the loops and
-lags in speed (rms e_lat ≈ 2.4 cm, e_lon ≈ 2 cm, e_ψ ≈ 0.065 rad on the default
-track; its tracking cost is ≈ 3.8x PGSD's after learning and ≈ 5x iLQR's).
+moderate and nothing anticipates the path, so the car cuts inside the loops (by ≈ 2 cm
+on the large one) and runs behind the reference (mean e_lon ≈ −1.4 cm); rms e_lat
+≈ 2.3 cm, e_lon ≈ 2.1 cm, e_ψ ≈ 0.06 rad on the default track (seed 0, third lap). Its
+tracking cost is ≈ 3.8x PGSD's after learning and ≈ 5x iLQR's.
 """
 
 from __future__ import annotations
@@ -85,6 +86,11 @@ CAR_SIGN_MATRIX: NDArray[np.float64] = np.array(
 throttle pushes the car forward (e_lon, ė_lon: +1); a left (positive) steering angle
 turns the car left, increasing the yaw rate, the heading and the leftward (positive)
 lateral position (e_lat, e_ψ, ė_lat, ė_ψ: +1)."""
+
+CAR_STATE_WEIGHTS: NDArray[np.float64] = np.array([1.0, 1.0, 0.1, 0.0, 0.0, 0.0])
+"""diag Q of the car's tracking cost [1/m², 1/m², 1/rad², 0, 0, 0]: the paper's longitudinal,
+lateral and angular deviations. The angle weighs less because the body slip angle of a
+car cornering on real tyres (≈ 0.05–0.09 rad here) cannot be removed by any controller."""
 
 CAR_FEATURE_NAMES: tuple[str, ...] = (
     "e_lon",
@@ -282,7 +288,9 @@ class CarFeatures:
         Returns
         -------
         ndarray, shape (12, 2)
-            1 on rows 0, 3, 6 (throttle) and 1, 2, 4, 5, 7 (steering), 0 elsewhere.
+            ``k_i / c_i`` on the deviation rows 0, 3 (throttle) and 1, 2, 4, 5
+            (steering), 1 on the feedforward rows 6 (throttle) and 7 (steering), 0
+            elsewhere.
         """
         theta = np.zeros((self.n_features, 2))
         ratio = np.asarray(self.pd_gains) / np.asarray(self.scales)
