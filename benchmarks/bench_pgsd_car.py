@@ -297,15 +297,18 @@ def jacobian_stack(results, method: str, n_steps: int):
 
 def report_validation(jac, label: str) -> None:
     v = validate_sign_matrix(jac, S_CAR)
-    support = getattr(v, "support_sign_fraction", None)
+    support = v.support_sign_fraction
     print(f"  {label}: {jac.shape[0]} steps, H = {H}, one D for all h")
     print(f"    ε = max ‖E‖₂ {v.epsilon:.3f}, median ‖E‖₂ {v.median:.3f}, "
           f"‖J − D S‖_F/‖J‖_F {v.relative_error:.3f}")  # fmt: skip
+    per_h = np.nanmax(v.norms, axis=0)
+    print(f"    max_t ‖E_t,h‖₂ at h = 0, 1, 5, 10, 24: "
+          f"{np.array2string(per_h[[0, 1, 5, 10, H - 1]], precision=2)}")  # fmt: skip
     rows = np.array2string(v.row_fraction, precision=3)
     print(f"    dominant-sign fraction {v.sign_fraction:.3f}; per row "
           f"(e_lon, e_lat, e_ψ, ė_lon, ė_lat, ė_ψ) {rows}")  # fmt: skip
-    if support is not None:
-        print(f"    support-sign fraction (J at S's non-zero has S's sign) {support:.3f}")
+    print(f"    support-sign fraction (J at S's non-zero has S's sign) {support:.3f}; per row "
+          f"{np.array2string(v.support_row_fraction, precision=3)}")  # fmt: skip
     print(f"    D {np.array2string(np.atleast_1d(v.scale), precision=4)}")
     for h_max in (5, 10, H):
         dom = dominant_sign_matrix(jac[:, :h_max])
@@ -474,7 +477,7 @@ def main() -> None:
         import matplotlib
 
         matplotlib.use("Agg")
-        from fepg.plot import plot_learning_curves
+        from fepg.plot import plot_learning_curves, plot_sign_validation
 
         os.makedirs(args.plot, exist_ok=True)
         records = {m: np.stack([r["tracking"][m] for r in results]) for m in methods}
@@ -482,6 +485,15 @@ def main() -> None:
         ax.set_ylabel("tracking cost eᵀQe per step")
         ax.figure.savefig(os.path.join(args.plot, "pgsd_car_learning_curves.png"), dpi=100)
         plot_trajectories(results, os.path.join(args.plot, "pgsd_car_trajectories.png"), n_laps)
+        # D⁻¹J against S along the last lap of the first seed's PGSD run
+        jac = jacobian_stack(results[:1], "PGSD", n_steps)[-lap:]
+        car = st["car"]
+        fig = plot_sign_validation(
+            validate_sign_matrix(jac, S_CAR), jac, S_CAR,
+            t=car.dt * np.arange(n_steps - lap, n_steps),
+            state_names=car.state_names, control_names=car.control_names,
+        )  # fmt: skip
+        fig.savefig(os.path.join(args.plot, "pgsd_car_sign_validation.png"), dpi=100)
         print(f"plots written to {args.plot}")
 
 

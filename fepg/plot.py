@@ -515,8 +515,10 @@ def plot_sign_validation(
 
     ax = axes[m]
     colors = _basis_colors(horizon)
+    every = max(1, -(-horizon // 6))  # label at most ~6 horizon steps (and the last)
     for h in range(horizon):
-        ax.plot(tt, norms[:, h], color=colors[h], lw=0.9, label=f"‖E‖ h={h}")
+        label = f"‖E‖ h={h}" if h % every == 0 or h == horizon - 1 else None
+        ax.plot(tt, norms[:, h], color=colors[h], lw=0.9, label=label)
     ax.axhline(
         validation.epsilon, color="0.3", lw=1.0, ls="--", label=f"ε = {validation.epsilon:.3g}"
     )

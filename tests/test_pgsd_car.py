@@ -164,6 +164,73 @@ def test_control_cost_enters_the_update_exactly(car_setup):
     np.testing.assert_allclose(rec.costs[0], want.mean(), rtol=1e-12)
 
 
+def test_online_control_cost_uses_the_control_before_the_window(car_setup):
+    """Every online update rebuilt by hand (H = 5, binding control cost): the change term of
+    the window's first control u_{k+1−H} is measured from u_{k−H}, the control before it
+    (none in the first window). Exact replay: round-off only. Using no previous control,
+    or the window's own first one, changes θ by 3e-5 to 5e-4 from the second update on."""
+    car, feat, _, _ = car_setup
+    h, alpha, n = 5, 0.02, 12
+    cost = ControlCost([0.0, -0.1], [0.45, 0.1], [0.001, 0.001], 10.0, 10.0)
+    est = SignedDerivative(CAR_SIGN_MATRIX, Q_CAR, R_CAR, h)
+    mask = CarFeatures.mask()
+    rec = run_online(
+        car, feat, feat.pd_theta(), est, step_size=alpha, n_steps=n, seed=3, mask=mask,
+        control_cost=cost,
+    )  # fmt: skip
+    phis = feat(rec.states[:-1], car.dt * np.arange(n))
+    for k in range(h - 1, n):
+        w, wu = slice(k + 1 - h, k + 2), slice(k + 1 - h, k + 1)
+        prev = rec.controls[k - h] if k >= h else None
+        g = est(rec.states[w], rec.controls[wu], np.zeros((h + 1, 6)), phis[wu], mask).gradient
+        g = g.reshape(12, 2) + phis[wu].T @ (0.5 * cost.gradient(rec.controls[wu], prev)) / h
+        want = np.where(mask, rec.thetas[k] - alpha * g, 0.0)
+        np.testing.assert_allclose(rec.thetas[k + 1], want, rtol=0, atol=1e-14)
+
+
+def test_closed_loop_true_gradient_with_time_varying_feature_jacobian(car_setup):
+    """ModelGradient (closed loop) on one car window = half the derivative of the window's
+    cost Σ_{t'} e_{t'}ᵀ Q e_{t'} (R = 0) w.r.t. θ, /H, by central differences of a replay
+    with the same noise. CarFeatures' ∂φ/∂s varies with t (the look-ahead rotation); with
+    the t = 0 one throughout, the relative error is ≈ 1e-2, with the open-loop Jacobians
+    ≈ 0.3. Measured here: ≈ 2e-10 (differencing error, h = 1e-6); asserted < 1e-7."""
+    from fepg.gradients._pgsd_loops import _window_gradient
+
+    car, feat, _, _ = car_setup
+    h = 25
+    theta = feat.pd_theta()
+    theta[8, 0], theta[9, 1], theta[10, 1], theta[11, 0] = 0.1, 0.05, 0.05, 0.02
+    states, _, _, xis = rollout_policy(car, feat, theta, 200, seed=1)
+    k0 = 150
+    t0, xi, s0 = k0 * car.dt, xis[k0 : k0 + h], states[k0]
+
+    def replay(th):
+        s, out_s, out_u, out_p = s0.copy(), [s0], [], []
+        for i in range(h):
+            t = t0 + i * car.dt
+            p = feat(s, t)
+            u = th.T @ p
+            s = car.step(s, u, xi[i][None], t)
+            out_s.append(s)
+            out_u.append(u)
+            out_p.append(p)
+        return np.array(out_s), np.array(out_u), np.array(out_p)
+
+    def window_cost(th):
+        return np.sum(Q_CAR * replay(th)[0][1:] ** 2)
+
+    s, u, p = replay(theta)
+    grad = _window_gradient(
+        car, ModelGradient(Q_CAR, R_CAR, h), feat, theta, s, u, np.zeros_like(s), p, xi, t0, None
+    ).reshape(theta.shape)
+    fd = np.zeros_like(theta)
+    for i, j in np.ndindex(theta.shape):
+        step = np.zeros_like(theta)
+        step[i, j] = 1e-6
+        fd[i, j] = (window_cost(theta + step) - window_cost(theta - step)) / 2e-6
+    assert np.abs(2 * h * grad - fd).max() < 1e-7 * np.abs(fd).max()
+
+
 # == learning: masks, estimators ================================================================
 @pytest.mark.parametrize("method", ["pgsd", "true", "true-open-loop"])
 def test_masked_entries_stay_exactly_zero(car_setup, method):
@@ -191,7 +258,8 @@ def test_sign_matrix_agrees_with_the_dominant_signs_on_a_pd_run(car_setup):
     is throttle-dominated on most (t, h) (a speed change changes the yaw rate of a
     turning car, persistently; a steering pulse's yaw-rate effect decays within
     ~0.2 s), with a sign that flips with the turn direction, so no fixed S can follow it;
-    the benchmark reports the fractions.
+    the benchmark reports the fractions. The rows that fail at long h (ė_lon, ė_ψ) have
+    weight 0 in CAR_STATE_WEIGHTS, so they never enter PGSD's update Sᵀ Q e.
     """
     car, feat, _, lap = car_setup
     states, controls, _, xi = rollout_policy(car, feat, feat.pd_theta(), lap, seed=7)

@@ -44,7 +44,7 @@ def _vector(value: Any, m: int | None, name: str, *, positive: bool = False) -> 
     return arr
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array fields: compare by identity
 class ControlCost:
     """Penalties on controls outside ``[lower, upper]`` and on changes larger than ``max_change``.
 

@@ -200,7 +200,7 @@ def run_online(
     rng = np.random.default_rng(seed)
     h = estimator.horizon
     dt = system.dt
-    n_steps = _horizon(n_steps)
+    n_steps = _horizon(n_steps, "n_steps")
     states = np.empty((n_steps + 1, system.n_states))
     refs = np.empty_like(states)
     controls = np.empty((n_steps, system.n_controls))
@@ -317,7 +317,7 @@ def run_episodic(
     theta, s_init, mk = _setup(system, features, theta0, estimator, step_size, s0, mask)
     cc = _check_control_cost(control_cost, system.n_controls)
     rng = np.random.default_rng(seed)
-    n_episodes, n_steps = _horizon(n_episodes), _horizon(n_steps)
+    n_episodes, n_steps = _horizon(n_episodes, "n_episodes"), _horizon(n_steps, "n_steps")
     times = system.dt * np.arange(n_steps + 1)
     refs = np.asarray(features.targets(times))
     thetas = [theta]

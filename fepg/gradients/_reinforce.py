@@ -179,7 +179,7 @@ def _learning_args(step_size: Any, sigma: Any, n_episodes: Any) -> tuple[float, 
     """Check α >= 0, σ > 0 and K >= 2 of a learning loop; return (σ, K)."""
     if not np.isfinite(step_size) or step_size < 0:
         raise ValueError(f"step_size must be finite and >= 0, got {step_size!r}")
-    k = _horizon(n_episodes)
+    k = _horizon(n_episodes, "n_episodes")
     if k < 2:
         raise ValueError(f"n_episodes must be >= 2, got {n_episodes!r}")
     return _positive(sigma, "sigma"), k
@@ -236,7 +236,7 @@ def reinforce_gradient(
         See :func:`reinforce_estimate`; ``gradient.reshape(d, m)`` is ĝ.
     """
     th, s = _setup(system, features, theta, Q, R, s0)
-    k, steps = _horizon(n_episodes), _horizon(n_steps)
+    k, steps = _horizon(n_episodes, "n_episodes"), _horizon(n_steps, "n_steps")
     if k < 2:
         raise ValueError(f"n_episodes must be >= 2, got {n_episodes!r}")
     sig = _positive(sigma, "sigma")
@@ -343,12 +343,12 @@ def run_reinforce(
     """
     theta, s_start = _setup(system, features, theta0, Q, R, s0)
     sig, k = _learning_args(step_size, sigma, n_episodes)
-    n_updates = _horizon(n_updates)
+    n_updates = _horizon(n_updates, "n_updates")
     if episode_steps is None:
         if not hasattr(features, "n_steps"):
             raise TypeError("episode_steps is required for features without n_steps")
         episode_steps = features.n_steps
-    steps = _horizon(episode_steps)
+    steps = _horizon(episode_steps, "episode_steps")
     rng = np.random.default_rng(seed)
     zero_r = np.zeros((system.n_controls, system.n_controls))
     thetas = [theta]
@@ -431,7 +431,7 @@ def run_reinforce_online(
     """
     theta, s = _setup(system, features, theta0, Q, R, s0)
     sig, k = _learning_args(step_size, sigma, n_episodes)
-    n_total, steps = _horizon(n_steps), _horizon(episode_steps)
+    n_total, steps = _horizon(n_steps, "n_steps"), _horizon(episode_steps, "episode_steps")
     rng = np.random.default_rng(seed)
     n, m = system.n_states, system.n_controls
     states, controls = np.empty((n_total + 1, n)), np.empty((n_total, m))

@@ -41,9 +41,10 @@ from ._estimators import GradientEstimate
 # == input checks ========================================================================
 
 
-def _horizon(horizon: Any) -> int:
+def _horizon(horizon: Any, name: str = "horizon") -> int:
+    """A count >= 1 (horizon, steps, episodes); ``name`` is the argument's name in errors."""
     if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
-        raise ValueError(f"horizon must be an int >= 1, got {horizon!r}")
+        raise ValueError(f"{name} must be an int >= 1, got {horizon!r}")
     return int(horizon)
 
 
@@ -534,8 +535,10 @@ class ModelGradient:
         one-step Jacobians ``A_k + B_k θᵀ ∂φ/∂s`` (the sensitivity when the
         policy is followed) instead of the open-loop ``A_k``. The default is the
         paper's true gradient: its Jacobians ∂s_{t'}/∂u_t are taken "assuming we
-        are following the policy θ" (PGSD §II-B), and with them the formula is
-        the exact derivative of the windowed cost. ``closed_loop=False`` is the
+        are following the policy θ" (PGSD §II-B), and with them, for R = 0 and
+        no control cost, the formula is the exact derivative of the windowed cost
+        (with R ≠ 0 it keeps only the direct ``R u_t`` term, as PGSD does, not
+        the change of later controls through the state). ``closed_loop=False`` is the
         literal "PGSD with exact Jacobians for S": the open-loop ∂s_{t'}/∂u_t.
     """
 
