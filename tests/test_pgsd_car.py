@@ -257,7 +257,7 @@ def test_sign_matrix_agrees_with_the_dominant_signs_on_a_pd_run(car_setup):
     One PD lap (445 steps, exact open-loop Jacobians). Over the full H = 25 the ė_ψ row
     is throttle-dominated on most (t, h) (a speed change changes the yaw rate of a
     turning car, persistently; a steering pulse's yaw-rate effect decays within
-    ~0.2 s), with a sign that flips with the turn direction, so no fixed S can follow it;
+    ~0.1 s), with a sign that flips with the turn direction, so no fixed S can follow it;
     the benchmark reports the fractions. The rows that fail at long h (ė_lon, ė_ψ) have
     weight 0 in CAR_STATE_WEIGHTS, so they never enter PGSD's update Sᵀ Q e.
     """
