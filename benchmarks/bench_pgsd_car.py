@@ -25,10 +25,11 @@ Methods, each online over 4 laps (1780 steps) from the PD controller θ_PD
   a lower bound here: that reference is not a trajectory of the car (cornering needs
   tyre slip, which the kinematic feedforward ignores), so the LQR pulls towards an
   infeasible point;
-- iLQR: Gauss–Newton iterations of TV-LQR (exact A_k, B_k) about a feasible, noise-free
-  nominal (s̄, ū) minimising the same eᵀQe + (u − u_ff)ᵀ R_lqr (u − u_ff), then
-  ``u = ū_k − K_k (s − s̄_k)`` on the noisy car: the model-based lower bound (its
-  1780 x 12 gains and 1780 x 2 feedforward are far outside the 16-parameter class).
+- iLQR (``fepg.systems.iterative_lqr``): Gauss–Newton iterations of TV-LQR (exact
+  A_k, B_k) about a feasible, noise-free nominal (s̄, ū) minimising the same
+  eᵀQe + (u − u_ff)ᵀ R_lqr (u − u_ff), then ``u = ū_k − K_k (s − s̄_k)`` on the noisy
+  car: the model-based lower bound (its 1780 x 12 gains and 1780 x 2 feedforward are
+  far outside the 16-parameter class).
 
 Noise: each evaluation seed gives one noise stream ξ shared by every method (common
 random numbers; nothing explores). Step sizes: a factor-2 grid per learner, 4 laps on
@@ -80,8 +81,8 @@ from fepg.gradients import (  # noqa: E402
 )
 from fepg.systems import (  # noqa: E402
     RCCar,
-    TrackingLQR,
     closed_loop_rollout,
+    iterative_lqr,
     multi_step_jacobians,
     tracking_lqr,
 )
@@ -156,62 +157,16 @@ def lqr_run(n_steps: int, seed: int):
     return closed_loop_rollout(car, st["lqr"][n_steps], np.zeros(6), n_steps, seed=seed)
 
 
-def ilqr(n_steps: int, n_iter: int = 15):
-    """Noise-free iLQR about the reference: a feasible nominal (s̄, ū) and gains K (T, 2, 6).
+def ilqr(n_steps: int):
+    """Noise-free iLQR about the reference (``iterative_lqr``) from the kinematic feedforward.
 
-    Minimises Σ_k s_kᵀ Q s_k + (u_k − u_ff,k)ᵀ R_lqr (u_k − u_ff,k) (+ s_Tᵀ Q s_T) by
-    Gauss–Newton iterations (exact CasADi A_k, B_k; backtracking on the feedforward step).
+    Minimises Σ_k s_kᵀ Q s_k + (u_k − u_ff,k)ᵀ R_lqr (u_k − u_ff,k) (+ s_Tᵀ Q s_T); the
+    result is the TV-LQR about that feasible nominal.
     """
-    st = setup()
-    car = st["car"]
-    q, r = np.diag(Q_CAR), np.diag(R_LQR)
+    car = setup()["car"]
     ff = car.feedforward(car.dt * np.arange(n_steps))
-    u_bar = ff.copy()
-    s_bar = car.rollout(np.zeros(6), u_bar)
-    gains = np.zeros((n_steps, 2, 6))
-
-    def cost(s, u):
-        du = u - ff
-        return np.einsum("ti,ij,tj->", s, q, s) + np.einsum("ti,ij,tj->", du, r, du)
-
-    def forward(k_ff, step):
-        s = np.zeros((n_steps + 1, 6))
-        u = np.empty((n_steps, 2))
-        for k in range(n_steps):
-            u[k] = u_bar[k] + step * k_ff[k] + gains_new[k] @ (s[k] - s_bar[k])
-            s[k + 1] = car.step(s[k], u[k], None, car.dt * k)
-        return s, u
-
-    best = cost(s_bar, u_bar)
-    for _ in range(n_iter):
-        a, b = car.jacobians(s_bar[:-1], u_bar, None, 0.0)
-        v_x, v_xx = 2 * q @ s_bar[-1], 2 * q
-        k_ff = np.empty((n_steps, 2))
-        gains_new = np.empty((n_steps, 2, 6))
-        for k in range(n_steps - 1, -1, -1):
-            qx = 2 * q @ s_bar[k] + a[k].T @ v_x
-            qu = 2 * r @ (u_bar[k] - ff[k]) + b[k].T @ v_x
-            qxx = 2 * q + a[k].T @ v_xx @ a[k]
-            quu = 2 * r + b[k].T @ v_xx @ b[k]
-            qux = b[k].T @ v_xx @ a[k]
-            k_ff[k] = -np.linalg.solve(quu, qu)
-            gains_new[k] = -np.linalg.solve(quu, qux)
-            kk = gains_new[k]
-            v_x = qx + kk.T @ quu @ k_ff[k] + kk.T @ qu + qux.T @ k_ff[k]
-            v_xx = qxx + kk.T @ quu @ kk + kk.T @ qux + qux.T @ kk
-            v_xx = (v_xx + v_xx.T) / 2
-        for step in (1.0, 0.5, 0.25, 0.1):
-            s_new, u_new = forward(k_ff, step)
-            c_new = cost(s_new, u_new)
-            if np.isfinite(c_new) and c_new < best:
-                break
-        else:
-            break
-        converged = best - c_new < 1e-6 * best
-        s_bar, u_bar, gains, best = s_new, u_new, gains_new, c_new
-        if converged:
-            break
-    return TrackingLQR(-gains, s_bar, u_bar)
+    zero = np.zeros((n_steps + 1, 6))
+    return iterative_lqr(car, np.zeros(6), zero, ff, Q_CAR, R_LQR, u_ref=ff)
 
 
 def ilqr_run(n_steps: int, seed: int):

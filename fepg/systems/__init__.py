@@ -28,7 +28,14 @@ from ._jump_toy import (
     JumpToy,
     jump_success_rate,
 )
-from ._lqr import TrackingLQR, closed_loop_rollout, riccati_gains, tracking_lqr
+from ._lqr import (
+    IterativeLQR,
+    TrackingLQR,
+    closed_loop_rollout,
+    iterative_lqr,
+    riccati_gains,
+    tracking_lqr,
+)
 from ._reference import JointReference, LissajousPath, joint_reference
 from ._track import FigureEightTrack
 
@@ -43,6 +50,7 @@ __all__ = [
     "CarParameters",
     "DiscreteSystem",
     "FigureEightTrack",
+    "IterativeLQR",
     "JointReference",
     "JumpToy",
     "LissajousPath",
@@ -50,6 +58,7 @@ __all__ = [
     "TrackingLQR",
     "TwoLinkArm",
     "closed_loop_rollout",
+    "iterative_lqr",
     "joint_reference",
     "jump_success_rate",
     "multi_step_jacobians",

@@ -12,6 +12,12 @@ Linearising ``s_{k+1} = T(s_k, u_k)`` about a reference ``(s*_k, u*_k)``
 gives the optimal time-varying feedback ``u_k = u*_k − K_k (s_k − s*_k)`` (the
 paper's LQR: one gain per operating point, T·m·n parameters). R weighs the
 deviation from the feedforward u*, not the full torque.
+
+That needs ``(s*, u*)`` to be a trajectory of the system. When it is not (the RC
+car's reference under the kinematic feedforward ignores tyre slip),
+:func:`iterative_lqr` first finds a feasible noise-free nominal ``(s̄, ū)``
+minimising the same tracking cost, by Gauss–Newton iterations (iLQR without the
+second derivatives of the dynamics), and returns the TV-LQR about it.
 """
 
 from __future__ import annotations
@@ -194,3 +200,160 @@ def closed_loop_rollout(
         xi = rng.standard_normal(system.n_noise)
         states[k + 1] = system.step(states[k], controls[k], xi[None], t0 + k * system.dt)
     return states, controls
+
+
+@dataclass(frozen=True)
+class IterativeLQR(TrackingLQR):
+    """A :class:`TrackingLQR` about an optimised nominal, with the optimisation's record.
+
+    Attributes
+    ----------
+    gains, states, feedforward
+        As :class:`TrackingLQR`: ``u_k = ū_k − K_k (s_k − s̄_k)`` about the nominal
+        (``states`` s̄ (T+1, n), ``feedforward`` ū (T, m)).
+    costs : ndarray, shape (I+1,)
+        The nominal's cost before the first iteration and after each accepted one.
+    converged : bool
+        The relative decrease of the last iteration fell below ``tol``.
+    """
+
+    costs: NDArray[np.float64]
+    converged: bool
+
+
+def iterative_lqr(
+    system: Any,
+    s0: ArrayLike,
+    targets: ArrayLike,
+    controls: ArrayLike,
+    Q: ArrayLike,
+    R: ArrayLike,
+    *,
+    u_ref: ArrayLike | None = None,
+    Q_final: ArrayLike | None = None,
+    n_iter: int = 20,
+    tol: float = 1e-6,
+    t0: float = 0.0,
+) -> IterativeLQR:
+    """Noise-free tracking by iLQR (Gauss–Newton), then the TV-LQR about the result.
+
+    Minimises, over the controls of the noise-free system from ``s0``::
+
+        J = Σ_{k<T} [(s_k − s*_k)ᵀ Q (s_k − s*_k) + (u_k − u^r_k)ᵀ R (u_k − u^r_k)]
+            + (s_T − s*_T)ᵀ Q_T (s_T − s*_T)
+
+    Each iteration linearises about the current nominal with the exact Jacobians
+    (``system.jacobians``), solves the LQ subproblem by a backward pass (feedforward
+    k_k, gains K_k) and rolls out ``u_k = ū_k + a k_k + K_k (s_k − s̄_k)`` for the
+    step lengths a ∈ {1, 1/2, 1/4, 1/10, 1/30} in one batched pass, keeping the
+    best one that lowers J. For linear dynamics the first iteration (a = 1) is
+    exact.
+
+    Parameters
+    ----------
+    system : DiscreteSystem
+        ``step(s (K, n), u (K, m), None, t)`` and ``jacobians(states, controls, None, t0)``.
+    s0 : array_like, shape (n,)
+    targets : array_like, shape (T+1, n)
+        s*_0 .. s*_T (need not be a trajectory of the system).
+    controls : array_like, shape (T, m)
+        Initial controls ū (e.g. a feedforward).
+    Q, R, Q_final
+        As :func:`riccati_gains` (R positive definite).
+    u_ref : array_like, shape (T, m), optional
+        u^r, what R pulls the controls towards; ``controls`` by default.
+    n_iter : int
+        At most this many iterations.
+    tol : float
+        Stop when an iteration lowers J by less than ``tol · J``.
+    t0 : float
+        Time of step 0.
+
+    Returns
+    -------
+    IterativeLQR
+        The gains about the final nominal (use with :func:`closed_loop_rollout`).
+
+    Raises
+    ------
+    FloatingPointError
+        If the initial rollout is not finite.
+    """
+    ref = np.asarray(targets, dtype=float)
+    u_bar = np.array(controls, dtype=float)
+    n = system.n_states
+    if ref.ndim != 2 or ref.shape[1] != n or ref.shape[0] < 2:
+        raise ValueError(f"targets must have shape (T+1, {n}), got shape {ref.shape}")
+    n_steps, m = ref.shape[0] - 1, system.n_controls
+    if u_bar.shape != (n_steps, m):
+        raise ValueError(f"controls must have shape ({n_steps}, {m}), got shape {u_bar.shape}")
+    u_r = u_bar.copy() if u_ref is None else np.asarray(u_ref, dtype=float)
+    if u_r.shape != (n_steps, m):
+        raise ValueError(f"u_ref must have shape ({n_steps}, {m}), got shape {u_r.shape}")
+    x0 = np.asarray(s0, dtype=float)
+    if x0.shape != (n,):
+        raise ValueError(f"s0 must have shape ({n},), got shape {x0.shape}")
+    q, r = _weight(Q, n, "Q"), _weight(R, m, "R")
+    q_final = q if Q_final is None else _weight(Q_final, n, "Q_final")
+    if np.any(np.linalg.eigvalsh((r + r.T) / 2) <= 0):
+        raise ValueError("R must be positive definite")
+    if isinstance(n_iter, bool) or not isinstance(n_iter, (int, np.integer)) or n_iter < 1:
+        raise ValueError(f"n_iter must be an int >= 1, got {n_iter!r}")
+    steps = np.array([1.0, 0.5, 0.25, 0.1, 1 / 30])
+    times = t0 + system.dt * np.arange(n_steps)
+
+    def cost(s: NDArray, u: NDArray) -> NDArray:  # s (L, T+1, n), u (L, T, m) -> (L,)
+        e, du = s - ref, u - u_r
+        run = np.einsum("ltj,ij,lti->l", e[:, :-1], q, e[:, :-1])
+        return (
+            run
+            + np.einsum("ltj,ij,lti->l", du, r, du)
+            + np.einsum("lj,ij,li->l", e[:, -1], q_final, e[:, -1])
+        )
+
+    def rollout(k_ff: NDArray, k_fb: NDArray) -> tuple[NDArray, NDArray]:
+        s = np.empty((steps.size, n_steps + 1, n))
+        u = np.empty((steps.size, n_steps, m))
+        s[:, 0] = x0
+        for k in range(n_steps):
+            u[:, k] = u_bar[k] + steps[:, None] * k_ff[k] + (s[:, k] - s_bar[k]) @ k_fb[k].T
+            s[:, k + 1] = system.step(s[:, k], u[:, k], None, times[k])
+        return s, u
+
+    s_bar = system.rollout(x0, u_bar, None, t0)
+    if not np.all(np.isfinite(s_bar)):
+        raise FloatingPointError("the rollout of the initial controls is not finite")
+    history = [float(cost(s_bar[None], u_bar[None])[0])]
+    k_fb = np.zeros((n_steps, m, n))
+    converged = False
+    for _ in range(int(n_iter)):
+        a, b = system.jacobians(s_bar[:-1], u_bar, None, t0)
+        v_x, v_xx = 2 * q_final @ (s_bar[-1] - ref[-1]), 2 * q_final
+        k_ff, k_new = np.empty((n_steps, m)), np.empty((n_steps, m, n))
+        for k in range(n_steps - 1, -1, -1):
+            qx = 2 * q @ (s_bar[k] - ref[k]) + a[k].T @ v_x
+            qu = 2 * r @ (u_bar[k] - u_r[k]) + b[k].T @ v_x
+            vb = v_xx @ b[k]
+            quu, qux = 2 * r + b[k].T @ vb, vb.T @ a[k]
+            k_ff[k] = -np.linalg.solve(quu, qu)
+            k_new[k] = -np.linalg.solve(quu, qux)
+            v_x = qx + qux.T @ k_ff[k]
+            v_xx = 2 * q + a[k].T @ v_xx @ a[k] + qux.T @ k_new[k]
+            v_xx = (v_xx + v_xx.T) / 2
+        with np.errstate(all="ignore"):
+            s_try, u_try = rollout(k_ff, k_new)
+            c_try = cost(s_try, u_try)
+        c_try[~np.isfinite(c_try)] = np.inf
+        best = int(np.argmin(c_try))
+        if not c_try[best] < history[-1]:
+            converged = True  # no step lowers J: a (local) minimum to round-off
+            break
+        decrease = history[-1] - c_try[best]
+        s_bar, u_bar, k_fb = s_try[best], u_try[best], k_new
+        history.append(float(c_try[best]))
+        if decrease < tol * history[-2]:
+            converged = True
+            break
+    return IterativeLQR(
+        gains=-k_fb, states=s_bar, feedforward=u_bar, costs=np.array(history), converged=converged
+    )
