@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import itertools
 import os
 import platform
@@ -179,6 +180,14 @@ def policy_costs(theta, n_steps: int, seed: int) -> np.ndarray:
     return step_costs(states[:-1], controls, st["ref"].states[:n_steps], Q_ARM, R_ARM)
 
 
+@functools.cache
+def pd_costs(n_steps: int, seed: int) -> np.ndarray:
+    """policy_costs of θ_PD, once per process (every tuning job of a seed compares with it)."""
+    out = policy_costs(setup()["theta_pd"], n_steps, seed)
+    out.flags.writeable = False
+    return out
+
+
 def lqr_costs(n_steps: int, seed: int) -> np.ndarray:
     st = setup()
     if n_steps not in st["lqr"]:
@@ -271,7 +280,7 @@ REINFORCES = LEARNERS[3:]
 def tune_job(args):
     method, setting, seed, n_steps = args
     n_laps = n_steps // LAP
-    pd_final = policy_costs(setup()["theta_pd"], n_steps, seed)[-LAP:].mean()
+    pd_final = pd_costs(n_steps, seed)[-LAP:].mean()
     rec = learn(method, setting, n_steps, seed)
     if rec is None:
         return method, setting, seed, np.inf, True
@@ -279,7 +288,7 @@ def tune_job(args):
     diverged = not np.isfinite(final) or final > DIVERGE_FACTOR * pd_final
     # the learned θ must also hold up frozen, on a fresh lap from the lap start
     fresh_seed = FRESH_OFFSET + seed
-    pd_fresh = policy_costs(setup()["theta_pd"], LAP, fresh_seed).mean()
+    pd_fresh = pd_costs(LAP, fresh_seed).mean()
     frozen = policy_costs(rec.theta, LAP, fresh_seed).mean()
     diverged = diverged or not np.isfinite(frozen) or frozen > DIVERGE_FACTOR * pd_fresh
     return method, setting, seed, float(final), bool(diverged)
@@ -288,12 +297,11 @@ def tune_job(args):
 def eval_job(args):
     """Everything for one evaluation seed: per-step costs of each method, fresh laps, E."""
     seed, n_steps, alphas, half_alphas = args
-    st = setup()
     out = {"seed": seed, "costs": {}, "fresh": {}, "half": {}}
     fresh_seed = FRESH_OFFSET + seed
     n_fresh = FRESH_LAPS * LAP
-    out["costs"]["PD"] = policy_costs(st["theta_pd"], n_steps, seed)
-    out["fresh"]["PD"] = policy_costs(st["theta_pd"], n_fresh, fresh_seed).mean()
+    out["costs"]["PD"] = pd_costs(n_steps, seed)
+    out["fresh"]["PD"] = pd_costs(n_fresh, fresh_seed).mean()
     out["costs"]["TV-LQR"] = lqr_costs(n_steps, seed)
     out["fresh"]["TV-LQR"] = lqr_costs(n_fresh, fresh_seed).mean()
     for method in LEARNERS:
