@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _linear_systems import LinearSystem
 
 from fepg.gradients import CAR_STATE_WEIGHTS
 from fepg.systems import (
@@ -16,28 +17,6 @@ from fepg.systems import (
     iterative_lqr,
     tracking_lqr,
 )
-
-
-class AffineSystem:
-    """``s_{k+1} = A s_k + B u_k + c`` (batched), with the DiscreteSystem methods iLQR uses."""
-
-    def __init__(self, a, b, c, dt=0.1):
-        self.a, self.b, self.c = (np.asarray(x, dtype=float) for x in (a, b, c))
-        self.n_states, self.n_controls = self.b.shape
-        self.n_noise, self.dt = 1, dt
-
-    def step(self, s, u, xi=None, t=0.0):
-        return s @ self.a.T + u @ self.b.T + self.c
-
-    def rollout(self, s0, controls, xi=None, t0=0.0):
-        s = [np.asarray(s0, dtype=float)]
-        for u in controls:
-            s.append(self.step(s[-1], u))
-        return np.array(s)
-
-    def jacobians(self, states, controls, xi=None, t0=0.0):
-        k = len(states)
-        return np.tile(self.a, (k, 1, 1)), np.tile(self.b, (k, 1, 1))
 
 
 def quadratic_optimum(system, s0, targets, u_ref, q, r):
@@ -64,7 +43,7 @@ def test_ilqr_is_exact_in_one_iteration_on_an_affine_system():
     second iteration cannot lower the cost."""
     rng = np.random.default_rng(0)
     a = np.eye(3) + 0.1 * rng.normal(size=(3, 3))
-    sys_ = AffineSystem(a, rng.normal(size=(3, 2)), [0.1, -0.2, 0.05])
+    sys_ = LinearSystem(rng.normal(size=(3, 2)), a=a, offset=[0.1, -0.2, 0.05], noise=0.0)
     n_steps = 10
     targets = rng.normal(size=(n_steps + 1, 3))
     u0 = rng.normal(size=(n_steps, 2))
@@ -126,7 +105,7 @@ def test_ilqr_finds_a_feasible_nominal_for_the_car():
     ],
 )
 def test_ilqr_bad_input(kwargs, match):
-    sys_ = AffineSystem(np.eye(3), np.ones((3, 2)), np.zeros(3))
+    sys_ = LinearSystem(np.ones((3, 2)), noise=0.0)
     args = dict(
         s0=np.zeros(3), targets=np.zeros((11, 3)), controls=np.zeros((10, 2)), Q=np.ones(3),
         R=np.ones(2),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _linear_systems import LinearSystem, SetpointFeatures
 from scipy.linalg import solve_discrete_are
 
 from fepg.gradients import (
@@ -57,41 +58,6 @@ def arm_setup():
     ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)
     feat = ArmFeatures(q=ref.q[:LAP], qd=ref.qd[:LAP], qdd=ref.qdd[:LAP], dt=arm.dt)
     return arm, ref, ff, feat, feat.pd_theta(ff[:LAP])
-
-
-class LinearSystem:
-    """``s_{k+1} = s_k + B u_k + σ √dt ξ_k`` with B = D S: Jacobians exactly D S at every h."""
-
-    def __init__(self, b, sigma=0.05, dt=0.1):
-        self.b = np.asarray(b, dtype=float)
-        self.n_states, self.n_controls = self.b.shape
-        self.n_noise = self.n_states
-        self.sigma, self.dt = sigma, dt
-
-    def step(self, s, u, xi=None, t=0.0):
-        xi = np.zeros(self.n_noise) if xi is None else np.asarray(xi).reshape(self.n_noise)
-        return s + self.b @ u + self.sigma * np.sqrt(self.dt) * xi
-
-    def jacobians(self, states, controls, xi=None, t=0.0):
-        k = np.shape(states)[0]
-        return np.tile(np.eye(self.n_states), (k, 1, 1)), np.tile(self.b, (k, 1, 1))
-
-
-class SetpointFeatures:
-    """φ(s, t) = (s* − s, 1) for a constant target s*."""
-
-    def __init__(self, target):
-        self.target = np.asarray(target, dtype=float)
-
-    def targets(self, t):
-        t = np.asarray(t, dtype=float)
-        return np.broadcast_to(self.target, (*t.shape, self.target.size)).copy()
-
-    def __call__(self, s, t):
-        return np.append(self.target - s, 1.0)
-
-    def state_jacobian(self):
-        return np.vstack([-np.eye(self.target.size), np.zeros((1, self.target.size))])
 
 
 def brute_control_gradients(states, controls, targets, sens, Q, R, H):
@@ -274,7 +240,7 @@ def test_signed_and_true_gradients_agree_on_a_DS_system():
     """
     d = np.array([0.5, 2.0])
     sign = np.array([[0.0, 1.0], [-1.0, 0.0]])
-    system = LinearSystem(0.2 * d[:, None] * sign)
+    system = LinearSystem(0.2 * d[:, None] * sign, noise=0.05 * np.sqrt(0.1))  # σ √dt
     feat = SetpointFeatures([1.0, -0.5])
     q, r = np.diag([1.0, 2.0]), 0.01 * np.eye(2)
     h, n_steps, z = 4, 30, np.zeros(2)

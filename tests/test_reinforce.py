@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _linear_systems import LinearSystem, SetpointFeatures
 
 from fepg.gradients import (
     ARM_STATE_WEIGHTS,
@@ -29,34 +30,6 @@ from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
 Q_ARM = ARM_STATE_WEIGHTS
 R_ARM = np.zeros(2)
 LAP = 500
-
-
-class LinearSystem:
-    """``s_{k+1} = s_k + B u_k + c ξ_k`` (batched)."""
-
-    def __init__(self, b, c=0.1, dt=0.1):
-        self.b = np.asarray(b, dtype=float)
-        self.n_states, self.n_controls = self.b.shape
-        self.n_noise = self.n_states
-        self.c, self.dt = c, dt
-
-    def step(self, s, u, xi=None, t=0.0):
-        xi = np.zeros_like(s) if xi is None else np.asarray(xi).reshape(np.shape(s))
-        return s + u @ self.b.T + self.c * xi
-
-
-class SetpointFeatures:
-    """φ(s, t) = (s* − s, 1) for a constant target s*."""
-
-    def __init__(self, target):
-        self.target = np.asarray(target, dtype=float)
-
-    def __call__(self, s, t):
-        s = np.asarray(s, dtype=float)
-        return np.concatenate([self.target - s, np.ones(s.shape[:-1] + (1,))], axis=-1)
-
-    def targets(self, t):
-        return np.broadcast_to(self.target, np.shape(t) + self.target.shape).copy()
 
 
 @pytest.fixture(scope="module")
@@ -172,7 +145,7 @@ def test_reproducible(arm_setup):
 
 def test_common_noise_lowers_variance():
     b = np.eye(2)
-    sys_, feat = LinearSystem(b, c=0.5), SetpointFeatures([1.0, -0.5])
+    sys_, feat = LinearSystem(b, noise=0.5), SetpointFeatures([1.0, -0.5])
     theta = np.zeros((3, 2))
     kw = dict(Q=np.ones(2), R=np.zeros(2), sigma=0.1, n_episodes=8, n_steps=3)
     indep = [reinforce_gradient(sys_, feat, theta, seed=s, **kw).gradient for s in range(200)]
@@ -185,7 +158,7 @@ def test_common_noise_lowers_variance():
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_divergence_raises():
-    sys_, feat = LinearSystem(np.eye(1) * 1e200, c=0.0), SetpointFeatures([1.0])
+    sys_, feat = LinearSystem(np.eye(1) * 1e200, noise=0.0), SetpointFeatures([1.0])
     with pytest.raises(FloatingPointError):
         run_reinforce(
             sys_, feat, np.ones((2, 1)), Q=[1.0], R=[0.0], step_size=0.1, sigma=0.1,
