@@ -39,6 +39,14 @@ def _weight(mat: ArrayLike, size: int, name: str) -> NDArray[np.float64]:
     return a
 
 
+def _control_weight(R: ArrayLike, m: int) -> NDArray[np.float64]:
+    """R as (m, m), checked positive definite (the LQ subproblems need R ≻ 0)."""
+    r = _weight(R, m, "R")
+    if np.any(np.linalg.eigvalsh((r + r.T) / 2) <= 0):
+        raise ValueError("R must be positive definite")
+    return r
+
+
 def riccati_gains(
     A: ArrayLike,
     B: ArrayLike,
@@ -75,9 +83,7 @@ def riccati_gains(
         raise ValueError(f"B must have shape ({n_steps}, {n}, m), got shape {b.shape}")
     m = b.shape[2]
     q = _weight(Q, n, "Q")
-    r = _weight(R, m, "R")
-    if np.any(np.linalg.eigvalsh((r + r.T) / 2) <= 0):
-        raise ValueError("R must be positive definite")
+    r = _control_weight(R, m)
     p = np.empty((n_steps + 1, n, n))
     k_gain = np.empty((n_steps, m, n))
     p[-1] = q if Q_final is None else _weight(Q_final, n, "Q_final")
@@ -293,10 +299,8 @@ def iterative_lqr(
     x0 = np.asarray(s0, dtype=float)
     if x0.shape != (n,):
         raise ValueError(f"s0 must have shape ({n},), got shape {x0.shape}")
-    q, r = _weight(Q, n, "Q"), _weight(R, m, "R")
+    q, r = _weight(Q, n, "Q"), _control_weight(R, m)
     q_final = q if Q_final is None else _weight(Q_final, n, "Q_final")
-    if np.any(np.linalg.eigvalsh((r + r.T) / 2) <= 0):
-        raise ValueError("R must be positive definite")
     if isinstance(n_iter, bool) or not isinstance(n_iter, (int, np.integer)) or n_iter < 1:
         raise ValueError(f"n_iter must be an int >= 1, got {n_iter!r}")
     steps = np.array([1.0, 0.5, 0.25, 0.1, 1 / 30])
