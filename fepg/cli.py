@@ -17,24 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fepg.sde import JumpDiffusion, PoissonJumps, simulate
-
-
-def merton_model(a: float, b: float, rate: float, mu_j: float, sigma_j: float) -> JumpDiffusion:
-    """dx = a x dt + b x dw + x (Y - 1) dP, log Y ~ N(mu_j, sigma_j²), P of intensity ``rate``."""
-    jumps = PoissonJumps(
-        [rate],
-        lambda t, x, y: x[:, :, None] * (y[:, None, :] - 1.0),
-        marks=lambda rng, size: rng.lognormal(mu_j, sigma_j, size),
-    )
-    return JumpDiffusion(
-        lambda t, x: a * x,
-        lambda t, x: b * x,
-        jumps,
-        noise="diagonal",
-        diffusion_derivative=lambda t, x: np.full_like(x, b),
-        name="merton",
-    )
+from fepg.sde import simulate
+from fepg.sde.examples import merton_jump_diffusion
 
 
 def run_demo(out: Path, n_paths: int, n_steps: int, seed: int) -> dict:
@@ -45,7 +29,7 @@ def run_demo(out: Path, n_paths: int, n_steps: int, seed: int) -> dict:
     import matplotlib.pyplot as plt
 
     a, b, rate, mu_j, sigma_j, horizon, x0 = 0.05, 0.2, 2.0, -0.1, 0.15, 1.0, 1.0
-    model = merton_model(a, b, rate, mu_j, sigma_j)
+    model = merton_jump_diffusion(a, b, rate, mu_j, sigma_j)
     t = np.linspace(0.0, horizon, n_steps + 1)
     start = time.perf_counter()
     paths = simulate(model, [x0], t, n_paths, seed=seed, method="jump_adapted_euler")

@@ -15,6 +15,21 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import logsumexp
 
+from fepg.sde.checks import positive
+
+__all__ = [
+    "BASELINES",
+    "FreeEnergy",
+    "GradientEstimate",
+    "LikelihoodRatio",
+    "free_energy",
+    "likelihood_ratio",
+    "parameter_noise_score",
+]
+
+BASELINES: tuple[str, ...] = ("leave_one_out", "mean", "optimal", "none")
+"""The baselines of :class:`LikelihoodRatio`."""
+
 
 @dataclass(frozen=True)
 class GradientEstimate:
@@ -76,22 +91,28 @@ def _check_batch(cost, score, cost_grad):
 
 @dataclass(frozen=True)
 class LikelihoodRatio:
-    """∇E[L] = E[∇_θL] + E[(L − b) s] (REINFORCE with the Girsanov score).
+    """∇E[L] = E[∇_θL] + E[(L − b) s]: REINFORCE with any score.
+
+    With the Girsanov score of a path (:func:`girsanov_score`) this is the
+    likelihood-ratio gradient of DESIGN.md §3; with the score ``ε/σ`` of Gaussian
+    parameter noise θ + σε (:func:`parameter_noise_score`) it is parameter-space
+    REINFORCE (the PGSD paper's comparator).
 
     Parameters
     ----------
-    baseline : {"none", "mean", "optimal"}
-        ``"mean"``: leave-one-out mean of the other rollouts' costs (keeps the
-        estimator exactly unbiased); ``"optimal"``: the variance-optimal
-        per-parameter baseline b_j = E[s_j² L] / E[s_j²], estimated from the
-        batch (bias O(1/K)).
+    baseline : {"leave_one_out", "mean", "optimal", "none"}
+        ``"leave_one_out"`` (default): b_i = mean of the *other* rollouts' costs, which
+        keeps the estimator exactly unbiased; ``"mean"``: the batch mean of all K costs
+        (b_i depends on L_i: bias O(1/K)); ``"optimal"``: the variance-optimal
+        per-parameter baseline b_j = E[s_j² L] / E[s_j²], estimated from the batch
+        (bias O(1/K)); ``"none"``: b = 0.
     """
 
-    baseline: Literal["none", "mean", "optimal"] = "mean"
+    baseline: Literal["leave_one_out", "mean", "optimal", "none"] = "leave_one_out"
 
     def __post_init__(self) -> None:
-        if self.baseline not in ("none", "mean", "optimal"):
-            raise ValueError(f"baseline must be 'none', 'mean' or 'optimal', got {self.baseline!r}")
+        if self.baseline not in BASELINES:
+            raise ValueError(f"baseline must be one of {BASELINES}, got {self.baseline!r}")
 
     def __call__(
         self, cost: ArrayLike, score: ArrayLike, cost_grad: ArrayLike | None = None
@@ -101,8 +122,10 @@ class LikelihoodRatio:
         k = cost.size
         if self.baseline == "none":
             b = np.zeros((k, 1))
-        elif self.baseline == "mean":
+        elif self.baseline == "leave_one_out":
             b = ((cost.sum() - cost) / (k - 1))[:, None]
+        elif self.baseline == "mean":
+            b = np.full((k, 1), cost.mean())
         else:
             s2 = score**2
             b = ((s2 * cost[:, None]).sum(0) / np.maximum(s2.sum(0), 1e-300))[None, :]
@@ -203,7 +226,7 @@ def likelihood_ratio(
     score: ArrayLike,
     cost_grad: ArrayLike | None = None,
     *,
-    baseline: Literal["none", "mean", "optimal"] = "mean",
+    baseline: Literal["leave_one_out", "mean", "optimal", "none"] = "leave_one_out",
 ) -> GradientEstimate:
     """``LikelihoodRatio(baseline)(cost, score, cost_grad)``: ∇E[L] and its standard error.
 
@@ -213,7 +236,12 @@ def likelihood_ratio(
     score : array_like, shape (K, P)
     cost_grad : array_like, shape (K, P), optional
         ∇_θL of each rollout (the cost's explicit dependence on θ).
-    baseline : {"none", "mean", "optimal"}
+    baseline : {"leave_one_out", "mean", "optimal", "none"}
+        As :class:`LikelihoodRatio`.
+
+    Returns
+    -------
+    GradientEstimate
     """
     return LikelihoodRatio(baseline)(cost, score, cost_grad)
 
@@ -242,3 +270,31 @@ def free_energy(
     rho_scale : {"fixed", "range"}
     """
     return FreeEnergy(rho, risk, center_score, rho_scale)(cost, score, cost_grad)
+
+
+def parameter_noise_score(noise: ArrayLike, sigma: float) -> NDArray[np.float64]:
+    """The score ``∇_θ log N(θ + σε; θ, σ² I) = ε / σ`` of Gaussian parameter noise.
+
+    With it, :class:`LikelihoodRatio` is parameter-space REINFORCE: episode i runs
+    ``θ + σ ε_i`` and ``ĝ = 1/K Σ_i (J_i − b_i) ε_i / σ``.
+
+    Parameters
+    ----------
+    noise : array_like, shape (K, ...)
+        The standard normal ε_i, one row (of any trailing shape, e.g. (d, m)) per episode.
+    sigma : float
+        σ > 0.
+
+    Returns
+    -------
+    ndarray, shape (K, P)
+        ε flattened per row (P = the size of one ε_i), divided by σ.
+    """
+    eps = np.asarray(noise, dtype=float)
+    if eps.ndim < 2:
+        raise ValueError(
+            f"noise must have shape (K, ...) with one row per episode, got {eps.shape}"
+        )
+    if not np.all(np.isfinite(eps)):
+        raise ValueError("noise contains NaN or inf")
+    return eps.reshape(eps.shape[0], -1) / positive(sigma, "sigma")

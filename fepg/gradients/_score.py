@@ -20,6 +20,16 @@ from numpy.typing import NDArray
 
 from fepg.sde import JumpDiffusion, Paths, Step
 
+__all__ = [
+    "RANGE_TOL",
+    "SingularMeasureError",
+    "ThetaJacobian",
+    "casadi_theta_jacobian",
+    "girsanov_score",
+    "linear_policy_jacobian",
+    "score_accumulator",
+]
+
 ThetaJacobian = Callable[[float, NDArray[np.float64], NDArray[np.float64] | None], np.ndarray]
 
 RANGE_TOL = 1e-8
@@ -30,7 +40,7 @@ class SingularMeasureError(ValueError):
     """J_θF has a column outside the range of C: the two path measures are singular."""
 
 
-def resolve_jacobian(model: JumpDiffusion, jacobian: ThetaJacobian | None) -> ThetaJacobian:
+def _resolve_jacobian(model: JumpDiffusion, jacobian: ThetaJacobian | None) -> ThetaJacobian:
     """The θ-Jacobian of the drift: the user's, else the model's declared ``theta_jacobian``."""
     if jacobian is not None:
         if not callable(jacobian):
@@ -53,7 +63,7 @@ def _constant_pinv(model: JumpDiffusion):
     return c, np.linalg.pinv(c)
 
 
-def step_score(
+def _step_score(
     model: JumpDiffusion,
     jacobian: ThetaJacobian,
     t: float,
@@ -165,13 +175,13 @@ def girsanov_score(
     stop = n_steps if until is None else int(until)
     if not 0 <= stop <= n_steps:
         raise ValueError(f"until must lie in [0, {n_steps}], got {until!r}")
-    jac = resolve_jacobian(model, jacobian)
+    jac = _resolve_jacobian(model, jacobian)
     constant = _constant_pinv(model)
     increments = []
     for k in range(stop):
         u = None if paths.u is None else paths.u[:, k]
         increments.append(
-            step_score(
+            _step_score(
                 model, jac, paths.grid[k], paths.x[:, k], u, paths.dW[:, k], constant=constant
             )
         )
@@ -192,11 +202,11 @@ def score_accumulator(
     score in ``paths.totals["score"]`` without storing the paths. Use it with
     ``method="euler"`` only: the score is that of the Euler transition density.
     """
-    jac = resolve_jacobian(model, jacobian)
+    jac = _resolve_jacobian(model, jacobian)
     constant = _constant_pinv(model)
 
     def accumulate(step: Step) -> NDArray[np.float64]:
-        return step_score(model, jac, step.t, step.x, step.u, step.dW, constant=constant)
+        return _step_score(model, jac, step.t, step.x, step.u, step.dW, constant=constant)
 
     return accumulate
 

@@ -2,11 +2,12 @@
 
 ``dx = F(t, x, u) dt + C(t, x) dw + h(t, x, marks) dP`` for K paths at once,
 keeping every Brownian increment and Poisson event (DESIGN.md §1). This layer
-imports no other part of fepg.
+imports no other part of fepg; its :mod:`fepg.sde.checks` holds the argument checks
+every layer shares, and :mod:`fepg.sde.examples` ready-made models.
 """
 
 from ._model import Dimensions, JumpDiffusion, PoissonJumps
-from ._noise import BLOCK_PATHS, JumpEvents, Noise
+from ._noise import BLOCK_PATHS, JumpEvents, Noise, SeedLike, root_seed
 from ._paths import Paths
 from ._schemes import SCHEMES, SRI2, Euler, JumpAdaptedEuler, Milstein, Scheme
 from ._simulate import NonFiniteError, Step, simulate
@@ -26,6 +27,8 @@ __all__ = [
     "Paths",
     "PoissonJumps",
     "Scheme",
+    "SeedLike",
     "Step",
+    "root_seed",
     "simulate",
 ]

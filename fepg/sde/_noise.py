@@ -38,6 +38,8 @@ def root_seed(seed: SeedLike) -> np.random.SeedSequence:
     if isinstance(seed, np.random.Generator):
         return np.random.SeedSequence(seed.integers(0, 2**63, size=4).tolist())
     if seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
+        if seed is not None and seed < 0:
+            raise ValueError(f"seed must be an int >= 0, got {seed!r}")
         return np.random.SeedSequence(None if seed is None else int(seed))
     raise TypeError(
         f"seed must be None, an int, a numpy Generator or SeedSequence, got {type(seed).__name__}"

@@ -26,17 +26,16 @@ from ._jump_toy import (
     JUMP_STATE_NAMES,
     JUMP_SUCCESS,
     JumpToy,
-    jump_success_rate,
 )
 from ._lqr import (
     IterativeLQR,
     TrackingLQR,
-    closed_loop_rollout,
     iterative_lqr,
     riccati_gains,
     tracking_lqr,
 )
 from ._reference import JointReference, LissajousPath, joint_reference
+from ._rollout import Policy, Trajectory, closed_loop_rollout
 from ._track import FigureEightTrack
 
 __all__ = [
@@ -54,13 +53,14 @@ __all__ = [
     "JointReference",
     "JumpToy",
     "LissajousPath",
+    "Policy",
     "RCCar",
     "TrackingLQR",
+    "Trajectory",
     "TwoLinkArm",
     "closed_loop_rollout",
     "iterative_lqr",
     "joint_reference",
-    "jump_success_rate",
     "multi_step_jacobians",
     "riccati_gains",
     "tracking_lqr",

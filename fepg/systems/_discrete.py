@@ -133,18 +133,18 @@ class DiscreteSystem:
 
     # -- evaluation -------------------------------------------------------------------
     def step(
-        self, s: ArrayLike, u: ArrayLike, xi: ArrayLike | None = None, t: ArrayLike = 0.0
+        self, t: ArrayLike, s: ArrayLike, u: ArrayLike, xi: ArrayLike | None = None
     ) -> NDArray[np.float64]:
-        """One step ``s_{k+1} = T(s_k, u_k, ξ_k; ρ(t_k))`` for a batch.
+        """One step ``s_{k+1} = T(s_k, u_k, ξ_k; ρ(t_k))`` for a batch (time first, as ``drift``).
 
         Parameters
         ----------
+        t : float or array_like, shape (K,)
+            Time of the step (only used by time-varying systems).
         s : array_like, shape (n,) or (K, n)
         u : array_like, shape (p,) or (K, p)
         xi : array_like, shape (K, m), optional
             Standard normal noise; zero when omitted.
-        t : float or array_like, shape (K,)
-            Time of the step (only used by time-varying systems).
 
         Returns
         -------

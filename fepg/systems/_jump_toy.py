@@ -27,7 +27,7 @@ short" above it and "flipped" below it. The one-step cost ``(p_peak − p*)²``
 with an unknown target p* inside the success band has the signed gradient
 ``2 (p_peak − p*) S φ(s)``, whose sign alone is known from the outcome; with
 H = 1 the PGSD step is the paper's rule (the learner,
-:func:`fepg.gradients.jump_sign_update`, lives in the gradients layer)
+:func:`fepg.train.learn_jump`, and the task, :func:`fepg.tasks.jump_task`, live above)
 
     θ ← θ − α φ(s)  (fell short),   θ (success),   θ + α φ(s)  (flipped),
 
@@ -129,7 +129,7 @@ class JumpToy:
         r = self._ranges
         return r[:, 0] + (r[:, 1] - r[:, 0]) * _gen(seed).random((int(n), 4))
 
-    def _check_states(self, s: ArrayLike) -> tuple[NDArray[np.float64], bool]:
+    def check_states(self, s: ArrayLike) -> tuple[NDArray[np.float64], bool]:
         sb = np.asarray(s, dtype=float)
         if sb.ndim not in (1, 2) or sb.shape[-1] != 4:
             raise ValueError(f"s must have shape (4,) or (N, 4), got shape {sb.shape}")
@@ -143,7 +143,7 @@ class JumpToy:
         Centred and scaled so one sign step moves u by α times O(1) per
         feature (a constant range maps to 0).
         """
-        sb, single = self._check_states(s)
+        sb, single = self.check_states(s)
         r = self._ranges
         half = np.where(r[:, 1] > r[:, 0], (r[:, 1] - r[:, 0]) / 2, 1.0)
         out = np.concatenate([np.ones((sb.shape[0], 1)), (sb - r.mean(axis=1)) / half], axis=1)
@@ -161,7 +161,7 @@ class JumpToy:
         ``p0 + (ω_push + v/r)² r² / (2 g (x0 + u))``, ``inf`` when
         ``x0 + u <= x_min``.
         """
-        sb, single = self._check_states(s)
+        sb, single = self.check_states(s)
         ub = np.broadcast_to(np.asarray(u, dtype=float), (sb.shape[0],))
         if not np.all(np.isfinite(ub)):
             raise ValueError("u contains NaN or inf")
@@ -180,7 +180,7 @@ class JumpToy:
         ``u`` gets the execution noise ``N(0, u_noise²)`` from ``seed`` first
         (none when ``u_noise = 0``); a single state gives a 0-d array.
         """
-        sb, single = self._check_states(s)
+        sb, single = self.check_states(s)
         ub = np.broadcast_to(np.asarray(u, dtype=float), (sb.shape[0],)).copy()
         if self.u_noise > 0:
             ub += self.u_noise * _gen(seed).standard_normal(ub.shape)
@@ -199,31 +199,10 @@ class JumpToy:
         ``u_lo`` is where ``p_peak = p_flip``; ``u_hi`` where the front feet
         just clear the step. Rows with an empty band have ``u_lo >= u_hi``.
         """
-        sb, _ = self._check_states(s)
+        sb, _ = self.check_states(s)
         c = (self.push_rate * self.gyration + sb[:, 2]) ** 2 / (2 * self.gravity)
         p_clear = np.arcsin((sb[:, 3] + self.clearance) / self.reach)
         with np.errstate(divide="ignore"):
             x_lo = np.maximum(c / (self.flip_pitch - sb[:, 0]), self.x_min)
             x_hi = np.where(p_clear > sb[:, 0], c / (p_clear - sb[:, 0]), np.inf)
         return np.stack([x_lo - sb[:, 1], x_hi - sb[:, 1]], axis=1)
-
-
-def _check_theta(toy: JumpToy, theta: ArrayLike) -> NDArray[np.float64]:
-    th = np.array(theta, dtype=float)
-    if th.shape != (toy.n_features,):
-        raise ValueError(f"theta must have shape ({toy.n_features},), got shape {th.shape}")
-    if not np.all(np.isfinite(th)):
-        raise ValueError("theta contains NaN or inf")
-    return th
-
-
-def jump_success_rate(
-    toy: JumpToy,
-    theta: ArrayLike,
-    states: ArrayLike,
-    seed: int | np.random.Generator | None = None,
-) -> float:
-    """Fraction of successful jumps of the fixed policy ``u = θᵀ φ(s)`` from states (N, 4)."""
-    th = _check_theta(toy, theta)
-    sb, _ = toy._check_states(states)
-    return float(np.mean(toy.outcome(sb, toy.features(sb) @ th, seed=seed) == JUMP_SUCCESS))

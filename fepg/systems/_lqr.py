@@ -22,7 +22,6 @@ second derivatives of the dynamics), and returns the TV-LQR about it.
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -106,22 +105,43 @@ class TrackingLQR:
         Reference states s*_0 .. s*_T.
     feedforward : ndarray, shape (T, m)
         Reference controls u*_k.
+    dt : float
+        Step of the system; the controller is a policy ``u = lqr(t, s)`` of time
+        ``t = t0 + k dt`` (for :func:`closed_loop_rollout`).
+    t0 : float
+        Time of step 0.
     """
 
     gains: NDArray[np.float64]
     states: NDArray[np.float64]
     feedforward: NDArray[np.float64]
+    dt: float
+    t0: float
 
     @property
     def n_steps(self) -> int:
         """T."""
         return self.gains.shape[0]
 
-    def __call__(self, k: int, s: ArrayLike) -> NDArray[np.float64]:
-        """Control at step k (0 <= k < T) for state s (n,) -> (m,)."""
+    def __call__(self, t: float, s: ArrayLike) -> NDArray[np.float64]:
+        """Control at time t (step ``k = round((t − t0)/dt)``, 0 <= k < T).
+
+        Parameters
+        ----------
+        t : float
+        s : array_like, shape (n,) or (K, n)
+
+        Returns
+        -------
+        ndarray, shape (m,) or (K, m)
+        """
+        k = round((t - self.t0) / self.dt)
         if not 0 <= k < self.n_steps:
-            raise IndexError(f"step {k} outside the controller's horizon 0 .. {self.n_steps - 1}")
-        return self.feedforward[k] - self.gains[k] @ (np.asarray(s, dtype=float) - self.states[k])
+            raise IndexError(
+                f"t = {t} is step {k}, outside the controller's horizon 0 .. {self.n_steps - 1}"
+            )
+        e = np.asarray(s, dtype=float) - self.states[k]
+        return self.feedforward[k] - e @ self.gains[k].T
 
 
 def tracking_lqr(
@@ -161,51 +181,7 @@ def tracking_lqr(
         raise ValueError(f"feedforward must have shape ({ref.shape[0] - 1}, m), got {ff.shape}")
     a, b = system.jacobians(ref[:-1], ff, None, t0)
     gains, _ = riccati_gains(a, b, Q, R, Q_final)
-    return TrackingLQR(gains=gains, states=ref, feedforward=ff)
-
-
-def closed_loop_rollout(
-    system: Any,
-    policy: Callable[[int, NDArray[np.float64]], NDArray[np.float64]],
-    s0: ArrayLike,
-    n_steps: int,
-    *,
-    seed: int | np.random.Generator | None = None,
-    t0: float = 0.0,
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Roll out a feedback policy ``u_k = policy(k, s_k)`` with numpy noise ξ_k ~ N(0, I).
-
-    One standard normal ξ_k of size ``system.n_noise`` is drawn per step, the
-    same stream as :func:`fepg.gradients.run_online` without exploration, so a
-    shared seed gives common random numbers.
-
-    Parameters
-    ----------
-    system : DiscreteSystem
-    policy : callable
-        ``(k, s (n,)) -> u (m,)``.
-    s0 : array_like, shape (n,)
-    n_steps : int
-    seed : int or numpy Generator, optional
-    t0 : float
-
-    Returns
-    -------
-    states : ndarray, shape (n_steps+1, n)
-    controls : ndarray, shape (n_steps, m)
-    """
-    rng = np.random.default_rng(seed)
-    s = np.asarray(s0, dtype=float)
-    if s.shape != (system.n_states,):
-        raise ValueError(f"s0 must have shape ({system.n_states},), got shape {s.shape}")
-    states = np.empty((n_steps + 1, system.n_states))
-    controls = np.empty((n_steps, system.n_controls))
-    states[0] = s
-    for k in range(n_steps):
-        controls[k] = policy(k, states[k])
-        xi = rng.standard_normal(system.n_noise)
-        states[k + 1] = system.step(states[k], controls[k], xi[None], t0 + k * system.dt)
-    return states, controls
+    return TrackingLQR(gains=gains, states=ref, feedforward=ff, dt=system.dt, t0=float(t0))
 
 
 @dataclass(frozen=True)
@@ -258,7 +234,7 @@ def iterative_lqr(
     Parameters
     ----------
     system : DiscreteSystem
-        ``step(s (K, n), u (K, m), None, t)`` and ``jacobians(states, controls, None, t0)``.
+        ``step(t, s (K, n), u (K, m))`` and ``jacobians(states, controls, None, t0)``.
     s0 : array_like, shape (n,)
     targets : array_like, shape (T+1, n)
         s*_0 .. s*_T (need not be a trajectory of the system).
@@ -321,7 +297,7 @@ def iterative_lqr(
         s[:, 0] = x0
         for k in range(n_steps):
             u[:, k] = u_bar[k] + steps[:, None] * k_ff[k] + (s[:, k] - s_bar[k]) @ k_fb[k].T
-            s[:, k + 1] = system.step(s[:, k], u[:, k], None, times[k])
+            s[:, k + 1] = system.step(times[k], s[:, k], u[:, k])
         return s, u
 
     s_bar = system.rollout(x0, u_bar, None, t0)
@@ -359,5 +335,6 @@ def iterative_lqr(
             converged = True
             break
     return IterativeLQR(
-        gains=-k_fb, states=s_bar, feedforward=u_bar, costs=np.array(history), converged=converged
-    )
+        gains=-k_fb, states=s_bar, feedforward=u_bar, dt=system.dt, t0=float(t0),
+        costs=np.array(history), converged=converged,
+    )  # fmt: skip

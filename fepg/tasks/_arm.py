@@ -1,12 +1,25 @@
-"""The 14-parameter feature map of the PGSD arm experiment (paper §IV-A), PD start."""
+"""The PGSD paper's arm experiment (§IV-A): 14-parameter feature map, PD start, the task."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
+
+from ._tracking import TrackingTask
+
+__all__ = [
+    "ARM_SIGN_MATRIX",
+    "ARM_STARTS",
+    "ARM_STATE_WEIGHTS",
+    "ARM_TERMS",
+    "ArmFeatures",
+    "arm_tracking",
+]
 
 # == the arm experiment's sign matrix and weights ============================================
 
@@ -33,16 +46,12 @@ class ArmFeatures:
     The default ``terms=("bias",)`` gives d = 7 features, θ of shape (7, 2): 14
     parameters as in the paper. The paper's seventh feature is the periodic
     ``sin(2πt/t_total)``; with gravity the feedforward torque has a large mean
-    that a bias captures and a sine cannot (least-squares fit of the
-    inverse-dynamics torque on the default reference: rms residual 11.8 N m
-    with ``("sin",)``, 1.5 N m with ``("bias",)``, 0.24 N m with
-    ``("bias", "sin", "cos")``), so the default swaps it for a bias.
+    that a bias captures and a sine cannot (the residuals of the least-squares
+    fits are in ``benchmarks/README.md``), so the default swaps it for a bias.
 
-    The scales make one step α of PGSD move every torque term comparably: with
-    the defaults the PD initialisation has θ entries in [−5.2, 7] on the default
-    arm and reference. ``bias_scale`` also sets how fast the learned bias
-    integrates the tracking error (its update is ∝ bias_scale²): 10 makes the
-    online loop oscillate in its first lap at α = 0.1, 3 does not.
+    The scales make one step α of PGSD move every torque term comparably (θ
+    entries of the PD initialisation are O(1)). ``bias_scale`` also sets how fast the
+    learned bias integrates the tracking error (its update is ∝ bias_scale²).
 
     With θ = :meth:`pd_theta`, ``u = Kp (q* − q) + Kd (q̇* − q̇) + τ̂_ff(t)`` with
     ``Kp = kp I``, ``Kd = kd I`` and τ̂_ff the least-squares fit of the
@@ -71,6 +80,9 @@ class ArmFeatures:
     acc_scale: float = 0.2
     bias_scale: float = 3.0
     terms: tuple[str, ...] = ("bias",)
+
+    state_jacobian_varies: ClassVar[bool] = False
+    """∂φ/∂s is constant (:meth:`state_jacobian`)."""
 
     def __post_init__(self) -> None:
         for name in ("q", "qd", "qdd"):
@@ -127,8 +139,18 @@ class ArmFeatures:
         cols = {"bias": np.ones_like(t), "sin": np.sin(arg), "cos": np.cos(arg)}
         return self.bias_scale * np.stack([cols[name] for name in self.terms], axis=-1)
 
-    def __call__(self, s: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
-        """Features: s (n,) or (K, 4), t float or (K,) -> (d,) or (K, d)."""
+    def __call__(self, t: ArrayLike, s: ArrayLike) -> NDArray[np.float64]:
+        """Features φ(t, s).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (K,)
+        s : array_like, shape (4,) or (K, 4)
+
+        Returns
+        -------
+        ndarray, shape (d,) or (K, d)
+        """
         sb = np.asarray(s, dtype=float)
         if sb.shape[-1:] != (4,) or sb.ndim > 2:
             raise ValueError(f"s must have shape (4,) or (K, 4), got shape {sb.shape}")
@@ -147,8 +169,19 @@ class ArmFeatures:
         )
         return out[0] if single else out
 
-    def state_jacobian(self) -> NDArray[np.float64]:
-        """``∂φ/∂s`` (d, 4), constant: −kp on the angles, −kd on the velocities."""
+    def state_jacobian(self, t: ArrayLike = 0.0, s: ArrayLike | None = None) -> NDArray:
+        """``∂φ/∂s`` (d, 4), constant: −kp on the angles, −kd on the velocities.
+
+        Parameters
+        ----------
+        t, s
+            Ignored (the Jacobian is the same at every time and state); accepted so
+            that every feature map has the signature ``state_jacobian(t, s)``.
+
+        Returns
+        -------
+        ndarray, shape (d, 4)
+        """
         out = np.zeros((self.n_features, 4))
         out[:2, :2] = -self.kp * np.eye(2)
         out[2:4, 2:] = -self.kd * np.eye(2)
@@ -179,3 +212,68 @@ class ArmFeatures:
             x = np.concatenate([self.acc_scale * self.qdd, self._extra(t)], axis=1)
             theta[4:] = np.linalg.lstsq(x, ff, rcond=None)[0]
         return theta
+
+
+ARM_STARTS: tuple[str, ...] = ("pd", "pd+ff")
+"""The arm task's starting controllers: pure PD, or PD plus the fitted feedforward."""
+
+
+def arm_tracking(
+    start: str = "pd",
+    *,
+    arm: TwoLinkArm | None = None,
+    path: LissajousPath | None = None,
+    horizon: int = 5,
+    control_weight: float = 0.0,
+    **feature_options: Any,
+) -> TrackingTask:
+    """The PGSD paper's two-link arm tracking a Lissajous figure (§IV-A), as a task.
+
+    Parameters
+    ----------
+    start : {"pd", "pd+ff"}
+        θ₀: the paper's pure PD controller (kp, kd per joint, no feedforward), or PD
+        plus the least-squares fit of the inverse-dynamics feedforward.
+    arm : TwoLinkArm, optional
+        The system; ``TwoLinkArm()`` by default.
+    path : LissajousPath, optional
+        The end-effector path of one lap; ``LissajousPath()`` by default.
+    horizon : int
+        H of PGSD.
+    control_weight : float
+        R = control_weight · I (0 in the paper's experiment).
+    **feature_options
+        Passed to :class:`ArmFeatures` (``kp``, ``kd``, ``acc_scale``, ``bias_scale``,
+        ``terms``).
+
+    Returns
+    -------
+    TrackingTask
+        S = :data:`ARM_SIGN_MATRIX`, Q = diag :data:`ARM_STATE_WEIGHTS`, the reference
+        of one lap (repeated), ``feedforward`` the inverse-dynamics torques along it.
+    """
+    if start not in ARM_STARTS:
+        raise ValueError(f"start must be one of {ARM_STARTS}, got {start!r}")
+    arm = TwoLinkArm() if arm is None else arm
+    path = LissajousPath() if path is None else path
+    lap = round(path.period / arm.dt)
+    ref = joint_reference(arm, path, arm.dt * np.arange(lap + 1))
+    ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)[:lap]
+    features = ArmFeatures(
+        q=ref.q[:lap], qd=ref.qd[:lap], qdd=ref.qdd[:lap], dt=arm.dt, **feature_options
+    )
+    theta0 = features.pd_theta(ff if start == "pd+ff" else None)
+    return TrackingTask(
+        name="arm",
+        system=arm,
+        features=features,
+        sign=ARM_SIGN_MATRIX,
+        Q=ARM_STATE_WEIGHTS,
+        R=np.full(2, float(control_weight)),
+        horizon=horizon,
+        theta0=theta0,
+        lap_steps=lap,
+        feedforward=lambda t: ff[features.index(t)],
+        settings={"start": start, "horizon": horizon, "control_weight": control_weight,
+                  **feature_options},
+    )  # fmt: skip

@@ -53,8 +53,7 @@ row   name         feature                                                group
   c_aψ = ``ahead_psi_scale`` = 0.5, and the constant is ``bias_scale`` = 0.3
   (with the PD gains themselves as scales, the steering gains moved little except
   at step sizes with a large first-lap transient). The PD gains enter θ as
-  ``pd_gains / scales`` (0.03–0.17); learned θ entries end up within about
-  [−0.01, 1.2] (``benchmarks/results/bench_pgsd_car.txt``).
+  ``pd_gains / scales`` (0.03–0.17).
 
 The PD controller (θ = :meth:`pd_theta`; default gains k = (1, 1, 0.5, 0.5, 0.1, 0.05))::
 
@@ -63,10 +62,8 @@ The PD controller (θ = :meth:`pd_theta`; default gains k = (1, 1, 0.5, 0.5, 0.1
 
 follows the figure eight but not very well (as the paper's PD): the kinematic
 feedforward ignores tyre slip and the drag of the steered front tyre, the gains are
-moderate and nothing anticipates the path, so the car cuts inside the loops (by ≈ 2 cm
-on the large one) and runs behind the reference (mean e_lon ≈ −1.4 cm); rms e_lat
-≈ 2.3 cm, e_lon ≈ 2.1 cm, e_ψ ≈ 0.06 rad on the default track (seed 0, third lap). Its
-tracking cost is ≈ 3.8x PGSD's after learning and ≈ 5x iLQR's.
+moderate and nothing anticipates the path, so the car cuts inside the loops and runs
+behind the reference (measured in ``benchmarks/README.md``, the car section).
 """
 
 from __future__ import annotations
@@ -76,6 +73,20 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from fepg.sde.checks import positive
+from fepg.systems import RCCar
+
+from ._control_costs import ControlCost
+from ._tracking import TrackingTask
+
+__all__ = [
+    "CAR_FEATURE_NAMES",
+    "CAR_SIGN_MATRIX",
+    "CAR_STATE_WEIGHTS",
+    "CarFeatures",
+    "car_tracking",
+]
 
 # == the car experiment's sign matrix and feature layout ===================================
 
@@ -113,13 +124,6 @@ _LON, _LAT, _ANG, _CONST = (0, 3, 6, 8), (1, 4, 7, 9), (2, 5, 10), (11,)
 
 def _wrap(a: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.mod(a + np.pi, 2 * np.pi) - np.pi
-
-
-def _positive(value: Any, name: str) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -175,7 +179,7 @@ class CarFeatures:
                 raise ValueError(f"{name} must be 6 finite values > 0, got {getattr(self, name)!r}")
             object.__setattr__(self, name, tuple(float(x) for x in arr))
         for name in ("lookahead", "ahead_scale", "ahead_psi_scale", "bias_scale"):
-            object.__setattr__(self, name, _positive(getattr(self, name), name))
+            object.__setattr__(self, name, positive(getattr(self, name), name))
 
     @property
     def n_features(self) -> int:
@@ -210,7 +214,7 @@ class CarFeatures:
         tt = np.asarray(t, dtype=float)
         return np.zeros((*tt.shape, 6))
 
-    def _inputs(self, s: ArrayLike, t: ArrayLike) -> tuple[NDArray, NDArray, bool]:
+    def _inputs(self, t: ArrayLike, s: ArrayLike) -> tuple[NDArray, NDArray, bool]:
         sb = np.asarray(s, dtype=float)
         if sb.ndim not in (1, 2) or sb.shape[-1] != 6:
             raise ValueError(f"s must have shape (6,) or (K, 6), got shape {sb.shape}")
@@ -238,23 +242,33 @@ class CarFeatures:
         rot = np.stack([np.column_stack([cd, sd]), np.column_stack([-sd, cd])], axis=1)
         return rot, offset, -delta
 
-    def ahead(self, s: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
+    def ahead(self, t: ArrayLike, s: ArrayLike) -> NDArray[np.float64]:
         """Pose error relative to the reference τ later, in its frame: (6,)->(3,), (K, 6)->(K, 3).
 
         ``(a_lon, a_lat) = R(ψ_r(t+τ))ᵀ (p − p_r(t+τ))``, ``a_ψ = wrap(ψ − ψ_r(t+τ))``
         with ``p = p_r(t) + R(ψ_r(t)) (e_lon, e_lat)``, ``ψ = ψ_r(t) + e_ψ``.
         """
-        sb, tt, single = self._inputs(s, t)
+        sb, tt, single = self._inputs(t, s)
         rot, offset, neg_delta = self._ahead_rotation(tt)
         pos = np.einsum("kij,kj->ki", rot, sb[:, :2]) + offset
         out = np.column_stack([pos, _wrap(sb[:, 2] + neg_delta)])
         return out[0] if single else out
 
-    def __call__(self, s: ArrayLike, t: ArrayLike) -> NDArray[np.float64]:
-        """Features φ(s, t): s (6,) or (K, 6), t float or (K,) -> (12,) or (K, 12)."""
-        sb, tt, single = self._inputs(s, t)
+    def __call__(self, t: ArrayLike, s: ArrayLike) -> NDArray[np.float64]:
+        """Features φ(t, s).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (K,)
+        s : array_like, shape (6,) or (K, 6)
+
+        Returns
+        -------
+        ndarray, shape (12,) or (K, 12)
+        """
+        sb, tt, single = self._inputs(t, s)
         ff = self.car.feedforward(tt)
-        a = self.ahead(sb, tt)
+        a = self.ahead(tt, sb)
         scales = np.array([self.ahead_scale, self.ahead_scale, self.ahead_psi_scale])
         out = np.concatenate(
             [-self._gains * sb, ff, -scales * a, np.full((sb.shape[0], 1), self.bias_scale)],
@@ -262,18 +276,27 @@ class CarFeatures:
         )
         return out[0] if single else out
 
-    def state_jacobian(self, s: ArrayLike | None = None, t: ArrayLike = 0.0) -> NDArray:
-        """``∂φ/∂s``: (12, 6) at one time t, or (K, 12, 6) for states s (K, 6) and times t (K,).
+    def state_jacobian(self, t: ArrayLike = 0.0, s: ArrayLike | None = None) -> NDArray:
+        """``∂φ/∂s``: (12, 6) at one time t, or (K, 12, 6) for times t (K,) and states s (K, 6).
 
         The features are affine in s with a t-dependent slope (rows 8–10), so only
         t matters; ``s`` gives the batch size (and is checked).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (K,)
+        s : array_like, shape (K, 6), optional
+
+        Returns
+        -------
+        ndarray, shape (12, 6) or (K, 12, 6)
         """
         if s is None:
             sb, tt, single = np.zeros((1, 6)), np.atleast_1d(np.asarray(t, dtype=float)), True
             if tt.shape != (1,):
                 raise ValueError(f"t must be a float when s is omitted, got shape {tt.shape}")
         else:
-            sb, tt, single = self._inputs(s, t)
+            sb, tt, single = self._inputs(t, s)
         k = sb.shape[0]
         rot = self._ahead_rotation(tt)[0]
         out = np.zeros((k, self.n_features, 6))
@@ -298,3 +321,52 @@ class CarFeatures:
         theta[[1, 2, 4, 5], 1] = ratio[[1, 2, 4, 5]]
         theta[6, 0] = theta[7, 1] = 1.0
         return theta
+
+
+def car_tracking(
+    *,
+    car: RCCar | None = None,
+    horizon: int = 25,
+    control_cost: bool = True,
+    masked: bool = True,
+    **feature_options: Any,
+) -> TrackingTask:
+    """The PGSD paper's RC car following a figure eight (§IV-B), as a task.
+
+    Parameters
+    ----------
+    car : RCCar, optional
+        The system (its track is the reference); ``RCCar()`` by default.
+    horizon : int
+        H of PGSD (25 steps = 0.5 s at 50 Hz).
+    control_cost : bool
+        Include :meth:`ControlCost.for_car` (controls out of range, changing too fast).
+    masked : bool
+        Fix the entries outside :meth:`CarFeatures.mask` at zero (16 free parameters).
+    **feature_options
+        Passed to :class:`CarFeatures`.
+
+    Returns
+    -------
+    TrackingTask
+        S = :data:`CAR_SIGN_MATRIX`, Q = diag :data:`CAR_STATE_WEIGHTS`, R = 0, θ₀ the
+        PD controller, ``feedforward`` the car's kinematic feedforward.
+    """
+    car = RCCar() if car is None else car
+    features = CarFeatures(car, **feature_options)
+    return TrackingTask(
+        name="car",
+        system=car,
+        features=features,
+        sign=CAR_SIGN_MATRIX,
+        Q=CAR_STATE_WEIGHTS,
+        R=np.zeros(2),
+        horizon=horizon,
+        theta0=features.pd_theta(),
+        lap_steps=round(car.track.period / car.dt),
+        mask=CarFeatures.mask() if masked else None,
+        control_cost=ControlCost.for_car(car.params) if control_cost else None,
+        feedforward=car.feedforward,
+        settings={"horizon": horizon, "control_cost": control_cost, "masked": masked,
+                  **feature_options},
+    )  # fmt: skip

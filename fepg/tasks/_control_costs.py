@@ -18,7 +18,7 @@ depend on u directly (no model needed):
 
 with ``Δ_t = u_t − u_{t−1}``: the change term couples u_t to its neighbours
 (``h(Δ_{t+1})`` only when u_{t+1} is in the window). In the learning loops
-(:func:`fepg.gradients.run_online`, ``control_cost=``) half of this gradient is
+(:func:`fepg.train.run_online`, through the task's ``control_cost``) half of this gradient is
 added to ``∇_{u_t} J``, matching :func:`control_gradients`, which leaves out the
 factor 2 of its quadratic terms.
 """
@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["ControlCost"]
 
 
 def _vector(value: Any, m: int | None, name: str, *, positive: bool = False) -> NDArray:

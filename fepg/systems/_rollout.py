@@ -1,0 +1,129 @@
+"""The one closed-loop rollout of a discrete system under a feedback policy.
+
+Every loop of fepg that runs a :class:`DiscreteSystem` under a policy (the LQR
+check, the PGSD and REINFORCE loops, the tasks' evaluations) calls
+:func:`closed_loop_rollout`, so all of them draw their noise in the same order:
+per step k, first the system noise ξ_k ~ N(0, I) (``n_noise`` per path, or one
+draw shared by all paths with ``common_noise``), then, with ``exploration > 0``, the
+control noise ε_k ~ N(0, I) (``m`` per path). The same seed therefore gives the same
+noise to a learning run and to a rollout of its policy (common random numbers).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fepg.sde.checks import count, nonnegative
+
+__all__ = ["Policy", "Trajectory", "closed_loop_rollout"]
+
+Policy = Callable[[float, NDArray[np.float64]], ArrayLike]
+"""A feedback law ``policy(t, s) -> u``: s (n,) -> (m,), or a batch s (K, n) -> (K, m)."""
+
+
+class Trajectory(NamedTuple):
+    """A closed-loop rollout (a batch of K when ``s0`` was (K, n)).
+
+    Attributes
+    ----------
+    states : ndarray, shape (N+1, n) or (K, N+1, n)
+    controls : ndarray, shape (N, m) or (K, N, m)
+        The controls applied (exploration noise included).
+    xi : ndarray, shape (N, n_noise) or (K, N, n_noise)
+        The system's standard normal step noise.
+    """
+
+    states: NDArray[np.float64]
+    controls: NDArray[np.float64]
+    xi: NDArray[np.float64]
+
+
+def closed_loop_rollout(
+    system: Any,
+    policy: Policy,
+    s0: ArrayLike,
+    n_steps: int,
+    *,
+    seed: int | np.random.Generator | np.random.SeedSequence | None = None,
+    t0: float = 0.0,
+    exploration: float = 0.0,
+    common_noise: bool = False,
+    on_step: Callable[[int, Trajectory], None] | None = None,
+) -> Trajectory:
+    """Roll out ``u_k = policy(t_k, s_k) + σ ε_k`` and ``s_{k+1} = step(t_k, s_k, u_k, ξ_k)``.
+
+    Parameters
+    ----------
+    system : DiscreteSystem
+        Anything with ``step(t, s, u, xi)``, ``dt``, ``n_states``, ``n_controls`` and
+        ``n_noise`` (e.g. :class:`TwoLinkArm`, :class:`RCCar`).
+    policy : callable
+        ``policy(t, s) -> u``, with s shaped like ``s0``: (n,) -> (m,) or (K, n) -> (K, m).
+        Checked for shape and finiteness at every step.
+    s0 : array_like, shape (n,) or (K, n)
+        Initial state(s); a 2-d ``s0`` rolls out K paths as one batch.
+    n_steps : int
+        N >= 1 steps.
+    seed : int, Generator, SeedSequence or None
+        Source of ξ and ε (drawn in the order of the module docstring).
+    t0 : float
+        Time of s0; step k is at ``t_k = t0 + k dt``.
+    exploration : float
+        Standard deviation of the Gaussian noise added to the controls (>= 0).
+    common_noise : bool
+        All K paths share one ξ_k per step (common random numbers).
+    on_step : callable, optional
+        ``on_step(k, trajectory)`` after step k, with the buffers filled up to
+        ``states[..., k + 1]`` (an online learner updates its policy here).
+
+    Returns
+    -------
+    Trajectory
+
+    Raises
+    ------
+    FloatingPointError
+        When a state becomes NaN or inf (the message names the step and time).
+    """
+    rng = np.random.default_rng(seed)
+    n_steps = count(n_steps, "n_steps")
+    exploration = nonnegative(exploration, "exploration")
+    s = np.array(s0, dtype=float)
+    n, m, q = system.n_states, system.n_controls, system.n_noise
+    if s.shape[-1:] != (n,) or s.ndim > 2:
+        raise ValueError(f"s0 must have shape ({n},) or (K, {n}), got shape {s.shape}")
+    if not np.all(np.isfinite(s)):
+        raise ValueError("s0 contains NaN or inf")
+    batch = s.shape[:-1]  # () or (K,)
+    k_paths = batch[0] if batch else 1
+    states = np.empty((*batch, n_steps + 1, n))
+    controls = np.empty((*batch, n_steps, m))
+    xis = np.empty((*batch, n_steps, q))
+    states[..., 0, :] = s
+    out = Trajectory(states, controls, xis)
+    dt = system.dt
+    for k in range(n_steps):
+        t = t0 + k * dt
+        if common_noise and batch:
+            xi = np.tile(rng.standard_normal(q), (k_paths, 1))
+        else:
+            xi = rng.standard_normal((*batch, q))
+        xis[..., k, :] = xi
+        u = np.asarray(policy(t, states[..., k, :]), dtype=float)
+        if u.shape != (*batch, m):
+            raise ValueError(
+                f"policy must return shape {(*batch, m)}, got shape {u.shape} at t = {t}"
+            )
+        if exploration > 0:
+            u = u + exploration * rng.standard_normal((*batch, m))
+        controls[..., k, :] = u
+        states[..., k + 1, :] = system.step(t, states[..., k, :], u, xi if batch else xi[None])
+        if not np.all(np.isfinite(states[..., k + 1, :])):
+            raise FloatingPointError(f"the state became NaN or inf at step {k} (t = {t:.6g})")
+        if on_step is not None:
+            on_step(k, out)
+    return out

@@ -1,0 +1,53 @@
+"""Ready problems: a model, a cost and a start, one file each.
+
+- Movement primitives (the free-energy paper): :func:`via_point_task` (a point
+  attractor through a via point) and :func:`rhythmic_task` (a limit cycle tracking a
+  sinusoid), both :class:`PrimitiveTask`, whose :meth:`~PrimitiveTask.rollouts` give
+  the :class:`Batch` (costs, Girsanov scores) the estimators take.
+- Tracking with a linear policy (the PGSD paper): :func:`arm_tracking` (two-link arm,
+  :class:`ArmFeatures`) and :func:`car_tracking` (RC car, :class:`CarFeatures`,
+  :class:`ControlCost`), both :class:`TrackingTask`.
+- The quadruped jump: :func:`jump_task` (:class:`JumpTask`) on the jump toy.
+
+This layer imports :mod:`fepg.sde`, :mod:`fepg.primitives`, :mod:`fepg.systems` and
+:mod:`fepg.gradients`, never :mod:`fepg.train`.
+"""
+
+from ._arm import (
+    ARM_SIGN_MATRIX,
+    ARM_STARTS,
+    ARM_STATE_WEIGHTS,
+    ARM_TERMS,
+    ArmFeatures,
+    arm_tracking,
+)
+from ._car import CAR_FEATURE_NAMES, CAR_SIGN_MATRIX, CAR_STATE_WEIGHTS, CarFeatures, car_tracking
+from ._control_costs import ControlCost
+from ._jump import JumpTask, jump_success_rate, jump_task
+from ._primitive_task import Batch, PrimitiveTask
+from ._rhythmic import rhythmic_task
+from ._tracking import TrackingTask
+from ._via_point import via_point_task
+
+__all__ = [
+    "ARM_SIGN_MATRIX",
+    "ARM_STARTS",
+    "ARM_STATE_WEIGHTS",
+    "ARM_TERMS",
+    "CAR_FEATURE_NAMES",
+    "CAR_SIGN_MATRIX",
+    "CAR_STATE_WEIGHTS",
+    "ArmFeatures",
+    "Batch",
+    "CarFeatures",
+    "ControlCost",
+    "JumpTask",
+    "PrimitiveTask",
+    "TrackingTask",
+    "arm_tracking",
+    "car_tracking",
+    "jump_success_rate",
+    "jump_task",
+    "rhythmic_task",
+    "via_point_task",
+]

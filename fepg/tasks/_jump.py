@@ -1,0 +1,101 @@
+"""The PGSD paper's quadruped-jump problem (§IV-C) on :class:`fepg.systems.JumpToy`.
+
+The toy is the model; the task is what is learned on it: a linear policy
+``u = θᵀ φ(s)`` of the weight shift, trained one trial per state and judged by its
+success rate on states it has not seen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fepg.sde.checks import count, parameters
+from fepg.systems import JUMP_SUCCESS, JumpToy
+
+__all__ = ["JumpTask", "jump_success_rate", "jump_task"]
+
+
+def jump_success_rate(
+    toy: JumpToy,
+    theta: ArrayLike,
+    states: ArrayLike,
+    seed: int | np.random.Generator | np.random.SeedSequence | None = None,
+) -> float:
+    """Fraction of successful jumps of the fixed policy ``u = θᵀ φ(s)``.
+
+    Parameters
+    ----------
+    toy : JumpToy
+    theta : array_like, shape (d,)
+    states : array_like, shape (N, 4)
+    seed : int, Generator, SeedSequence or None
+        Execution noise, one draw per state.
+
+    Returns
+    -------
+    float
+    """
+    th = parameters(theta, (toy.n_features,))
+    sb, _ = toy.check_states(states)
+    return float(np.mean(toy.outcome(sb, toy.features(sb) @ th, seed=seed) == JUMP_SUCCESS))
+
+
+@dataclass(frozen=True)
+class JumpTask:
+    """Training and test states of the jump toy, and the start θ₀ = 0 (no weight shift).
+
+    Attributes
+    ----------
+    toy : JumpToy
+    train_states : ndarray, shape (N, 4)
+        One trial each, in order.
+    test_states : ndarray, shape (M, 4)
+        Unseen states for :meth:`success_rate`.
+    theta0 : ndarray, shape (d,)
+    """
+
+    toy: JumpToy
+    train_states: NDArray[np.float64]
+    test_states: NDArray[np.float64]
+    theta0: NDArray[np.float64] = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.theta0 is None:
+            object.__setattr__(self, "theta0", np.zeros(self.toy.n_features))
+
+    def success_rate(
+        self, theta: ArrayLike, seed: int | np.random.Generator | None = None
+    ) -> float:
+        """:func:`jump_success_rate` of θ on the test states."""
+        return jump_success_rate(self.toy, theta, self.test_states, seed=seed)
+
+
+def jump_task(
+    *,
+    n_train: int = 100,
+    n_test: int = 2000,
+    seed: int = 0,
+    toy: JumpToy | None = None,
+) -> JumpTask:
+    """The jump problem: ``n_train`` training and ``n_test`` test states of the toy.
+
+    Parameters
+    ----------
+    n_train, n_test : int
+        Numbers of states.
+    seed : int
+        Training states from ``seed``, test states from ``seed + 999`` (disjoint draws).
+    toy : JumpToy, optional
+        ``JumpToy()`` by default.
+
+    Returns
+    -------
+    JumpTask
+    """
+    toy = JumpToy() if toy is None else toy
+    train = toy.sample_states(count(n_train, "n_train"), seed=seed)
+    test = toy.sample_states(count(n_test, "n_test"), seed=seed + 999)
+    return JumpTask(toy, train, test)

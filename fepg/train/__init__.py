@@ -1,0 +1,42 @@
+"""Every loop that moves θ, and the one result type they share (:class:`LearningResult`).
+
+- :func:`train`: rollout batches of a :class:`fepg.tasks.PrimitiveTask` turned into a
+  gradient by any estimator (:class:`fepg.gradients.FreeEnergy`,
+  :class:`~fepg.gradients.LikelihoodRatio`), then a step rule (:class:`FixedStep`,
+  :class:`LineSearch`); resumable checkpoints.
+- PGSD and the true gradient on a :class:`fepg.tasks.TrackingTask`: :func:`run_online`
+  (receding horizon along one trajectory) and :func:`run_episodic`.
+- Parameter-space REINFORCE on a tracking task: :func:`reinforce_gradient`,
+  :func:`run_reinforce` (with or without resets) and :func:`run_reinforce_online`.
+- The quadruped jump's H = 1 sign rule: :func:`jump_sign_update`, :func:`learn_jump`.
+
+The protocols of what the loops accept (system, feature map, task, step rule) are
+:class:`System`, :class:`FeatureMap`, :class:`RolloutTask` and :class:`StepRule`.
+Every closed-loop rollout goes through :func:`fepg.systems.closed_loop_rollout`.
+"""
+
+from ._jump import jump_sign_update, learn_jump
+from ._loop import FixedStep, LineSearch, train
+from ._pgsd import run_episodic, run_online
+from ._protocols import Estimator, FeatureMap, RolloutTask, StepRule, System
+from ._reinforce import reinforce_gradient, run_reinforce, run_reinforce_online
+from ._result import LearningResult
+
+__all__ = [
+    "Estimator",
+    "FeatureMap",
+    "FixedStep",
+    "LearningResult",
+    "LineSearch",
+    "RolloutTask",
+    "StepRule",
+    "System",
+    "jump_sign_update",
+    "learn_jump",
+    "reinforce_gradient",
+    "run_episodic",
+    "run_online",
+    "run_reinforce",
+    "run_reinforce_online",
+    "train",
+]

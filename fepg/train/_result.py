@@ -1,0 +1,83 @@
+"""The one result type of every learning loop in :mod:`fepg.train`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["LearningResult"]
+
+
+@dataclass(frozen=True)
+class LearningResult:
+    """What a learning run produced: θ, the learning curve and the per-update history.
+
+    Attributes
+    ----------
+    thetas : ndarray, shape (U+1, *theta_shape)
+        θ before each update and after the last.
+    costs : ndarray, shape (N,) or (U,)
+        The learning curve: the cost of every step where the loop runs along one
+        ongoing trajectory (:func:`run_online`, :func:`run_reinforce_online`,
+        :func:`run_reinforce` with ``resets``), else one cost per update (see each loop).
+    history : dict of str to ndarray
+        One entry per update, each of shape (U, ...). Every loop records
+        ``"rollouts"`` (rollouts used so far, every evaluation counted), ``"steps"``
+        (system or SDE time steps simulated so far), ``"grad_norm"``, ``"step_size"``
+        and ``"seconds"`` (wall time so far); loops add their own (documented there).
+    tracking : ndarray, shape of ``costs``, optional
+        The state part ``e_kᵀ Q e_k`` of the costs, for tracking tasks.
+    states : ndarray, shape (N+1, n), optional
+        The trajectory (the whole ongoing one, or the last episode's).
+    controls : ndarray, shape (N, m), optional
+    """
+
+    thetas: NDArray[np.float64]
+    costs: NDArray[np.float64]
+    history: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    tracking: NDArray[np.float64] | None = None
+    states: NDArray[np.float64] | None = None
+    controls: NDArray[np.float64] | None = None
+
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """The final θ."""
+        return self.thetas[-1]
+
+    @property
+    def n_updates(self) -> int:
+        """U, the number of updates made."""
+        return self.thetas.shape[0] - 1
+
+    @property
+    def rollouts(self) -> int:
+        """Rollouts used in all (0 before the first update)."""
+        r = self.history.get("rollouts")
+        return int(r[-1]) if r is not None and len(r) else 0
+
+    @property
+    def seconds(self) -> float:
+        """Wall time of the run (0 before the first update)."""
+        s = self.history.get("seconds")
+        return float(s[-1]) if s is not None and len(s) else 0.0
+
+
+class History:
+    """Per-update records of a loop, appended as it runs and frozen into arrays at the end."""
+
+    def __init__(self, *names: str) -> None:
+        self._lists: dict[str, list] = {name: [] for name in names}
+        self._start = time.perf_counter()
+
+    def append(self, **record: object) -> None:
+        """One update's record; ``seconds`` (wall time so far) is added if not given."""
+        record.setdefault("seconds", time.perf_counter() - self._start)
+        for name, value in record.items():
+            self._lists.setdefault(name, []).append(value)
+
+    def arrays(self) -> dict[str, NDArray[np.float64]]:
+        """The records as arrays, one entry per update."""
+        return {name: np.array(values, dtype=float) for name, values in self._lists.items()}
