@@ -20,6 +20,8 @@ import numpy as np
 from fepg.sde import simulate
 from fepg.sde.examples import merton_jump_diffusion
 
+__all__ = ["main"]
+
 
 def run_demo(out: Path, n_paths: int, n_steps: int, seed: int) -> dict:
     """Simulate, check against the closed form, write ``demo.png`` and ``summary.json``."""

@@ -1,6 +1,7 @@
 """The README's set-up commands are the ones CI runs; layers stay layered."""
 
 import ast
+import json
 import re
 from pathlib import Path
 
@@ -51,25 +52,84 @@ def test_no_library_module_imports_the_cli():
         assert "fepg.cli" not in imported_fepg_modules(path), path
 
 
-# DESIGN.md §8: each layer imports only the layers above it
+# DESIGN.md §8: sde ← {primitives, systems, gradients} ← tasks ← train ← {plot, cli}
 ALLOWED = {
     "sde": set(),
     "primitives": {"sde"},
     "systems": {"sde"},
-    "gradients": {"sde", "primitives", "systems"},
+    "gradients": {"sde"},
     "tasks": {"sde", "primitives", "systems", "gradients"},
     "train": {"sde", "primitives", "systems", "gradients", "tasks"},
-    "plot": {"sde", "primitives", "systems", "gradients"},
+    "plot": {"sde", "primitives", "systems", "gradients", "tasks", "train"},
+    "cli": {"sde", "primitives", "systems", "gradients", "tasks", "train", "plot"},
 }
 
 
-def test_layers_import_only_the_layers_above_them():
+def layer_files(layer: str) -> list[Path]:
+    target = ROOT / "fepg" / layer
+    return sorted(target.rglob("*.py")) if target.is_dir() else [target.with_suffix(".py")]
+
+
+def test_every_layer_is_listed():
+    found = {p.name for p in (ROOT / "fepg").iterdir() if p.is_dir() and p.name != "__pycache__"}
+    found |= {p.stem for p in (ROOT / "fepg").glob("*.py")} - {"__init__", "__main__"}
+    assert found == set(ALLOWED), f"layers on disk {sorted(found)}, in ALLOWED {sorted(ALLOWED)}"
+
+
+def test_layers_import_only_the_layers_below_them():
     for layer, allowed in ALLOWED.items():
-        target = ROOT / "fepg" / layer
-        files = list(target.rglob("*.py")) if target.is_dir() else [target.with_suffix(".py")]
-        for path in files:
+        for path in layer_files(layer):
             for module in imported_fepg_modules(path):
                 parts = module.split(".")
                 if len(parts) < 2 or parts[1] == layer:
                     continue
                 assert parts[1] in allowed, f"{path.name} ({layer}) imports {module}"
+
+
+def private_imports(path: Path, own: str | None) -> list[str]:
+    """Imports of a ``_private`` module or name of a fepg package other than ``own``."""
+    tree = ast.parse(path.read_text())
+    bad = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            parts = node.module.split(".")
+            if parts[0] != "fepg" or (len(parts) > 1 and parts[1] == own):
+                continue
+            if any(p.startswith("_") for p in parts[1:]):
+                bad.append(node.module)
+            bad += [f"{node.module}.{a.name}" for a in node.names if a.name.startswith("_")]
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                parts = a.name.split(".")
+                if parts[0] == "fepg" and any(p.startswith("_") for p in parts[1:]):
+                    if len(parts) < 2 or parts[1] != own:
+                        bad.append(a.name)
+    return bad
+
+
+def test_no_package_imports_another_packages_private_names():
+    for layer in ALLOWED:
+        for path in layer_files(layer):
+            assert not private_imports(path, layer), f"{path}: {private_imports(path, layer)}"
+
+
+def test_tests_benchmarks_and_notebooks_use_the_public_api_only():
+    paths = [*(ROOT / "tests").glob("*.py"), *(ROOT / "benchmarks").glob("*.py")]
+    for path in paths:
+        assert not private_imports(path, None), f"{path}: {private_imports(path, None)}"
+    for nb in (ROOT / "notebooks").glob("*.ipynb"):
+        cells = json.loads(nb.read_text())["cells"]
+        code = "\n".join("".join(c["source"]) for c in cells if c["cell_type"] == "code")
+        hits = re.findall(r"from fepg[.\w]*\._\w+|from fepg[.\w]* import .*\b_\w+", code)
+        assert not hits, f"{nb.name}: {hits}"
+
+
+def test_every_module_declares_all():
+    for path in (ROOT / "fepg").rglob("*.py"):
+        rel = path.relative_to(ROOT / "fepg")
+        if path.name == "__main__.py":
+            continue
+        tree = ast.parse(path.read_text())
+        names = {t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets
+                 if isinstance(t, ast.Name)}  # fmt: skip
+        assert "__all__" in names, f"{rel} has no __all__"

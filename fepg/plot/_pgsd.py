@@ -8,7 +8,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fepg.sde.checks import count
+
 from ._primitives import _basis_colors
+
+__all__ = ["plot_learning_curves", "plot_sign_validation"]
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -214,8 +218,7 @@ def plot_learning_curves(
 
     if not isinstance(records, dict) or not records:
         raise ValueError("records must be a non-empty dict of method name -> costs")
-    if isinstance(bin_size, bool) or not isinstance(bin_size, (int, np.integer)) or bin_size < 1:
-        raise ValueError(f"bin_size must be an int >= 1, got {bin_size!r}")
+    count(bin_size, "bin_size")
     if not 0.0 < level < 1.0:
         raise ValueError(f"level must lie in (0, 1), got {level!r}")
     if ax is None:

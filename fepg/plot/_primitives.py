@@ -21,6 +21,8 @@ from numpy.typing import ArrayLike, NDArray
 from fepg.primitives import LimitCycle, MovementPrimitive, PointAttractor
 from fepg.sde import Paths
 
+__all__ = ["plot_basis", "plot_demo_fit", "plot_trajectories"]
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure

@@ -26,13 +26,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import JumpDiffusion, Paths, simulate
+from fepg.sde.checks import count, positive
 
-
-def _positive(value: float, name: str) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return v
+__all__ = ["MovementPrimitive", "demonstration"]
 
 
 class MovementPrimitive(JumpDiffusion):
@@ -40,6 +36,25 @@ class MovementPrimitive(JumpDiffusion):
 
     Subclasses define the canonical system (``n_canonical`` states, its drift and
     initial state), the features Φ and the forcing scale ``a``.
+
+    Parameters
+    ----------
+    n_dofs : int
+        Degrees of freedom D sharing the canonical system (>= 1).
+    n_basis : int
+        Basis functions per DOF; θ has shape (D, n_basis), P = D · n_basis.
+    tau : float
+        Time constant τ > 0.
+    goal, start : float or array_like, shape (D,)
+        Goal (or anchor) g and start position y₀; a scalar is used for every DOF.
+    alpha_z : float
+        Spring-damper gain α_z > 0.
+    beta_z : float or None
+        Spring-damper gain β_z > 0; None gives α_z / 4 (critically damped).
+    exploration : float or array_like, shape (P, P), or None
+        Standard deviation σ (Σ = σ² I) or covariance Σ per unit time of the
+        parameter noise ε; None or 0 gives a deterministic model (m = 0).
+        With exploration the noise is ``"general"`` with C = G L, shape (K, n, P).
     """
 
     n_canonical: ClassVar[int]
@@ -55,13 +70,11 @@ class MovementPrimitive(JumpDiffusion):
         beta_z: float | None,
         exploration: float | ArrayLike | None,
     ) -> None:
-        if isinstance(n_dofs, bool) or not isinstance(n_dofs, (int, np.integer)) or n_dofs < 1:
-            raise ValueError(f"n_dofs must be an int >= 1, got {n_dofs!r}")
-        self.n_dofs = int(n_dofs)
+        self.n_dofs = count(n_dofs, "n_dofs")
         self.n_basis = int(n_basis)
-        self._tau = _positive(tau, "tau")
-        self.alpha_z = _positive(alpha_z, "alpha_z")
-        self.beta_z = self.alpha_z / 4.0 if beta_z is None else _positive(beta_z, "beta_z")
+        self._tau = positive(tau, "tau")
+        self.alpha_z = positive(alpha_z, "alpha_z")
+        self.beta_z = self.alpha_z / 4.0 if beta_z is None else positive(beta_z, "beta_z")
         self._goal = self._dof_vector(goal, "goal")
         self._goal_version, self._linear_key = 0, None  # cache key of the affine drift
         self._start = self._dof_vector(start, "start")
@@ -152,7 +165,7 @@ class MovementPrimitive(JumpDiffusion):
 
     @tau.setter
     def tau(self, value: float) -> None:
-        self._tau = _positive(value, "tau")
+        self._tau = positive(value, "tau")
 
     @property
     def exploration(self) -> NDArray[np.float64] | None:
@@ -165,7 +178,7 @@ class MovementPrimitive(JumpDiffusion):
         if value is None or (np.ndim(value) == 0 and float(value) == 0.0):
             self._chol = None
         elif np.ndim(value) == 0:
-            self._chol = np.eye(p) * _positive(value, "exploration")
+            self._chol = np.eye(p) * positive(value, "exploration")
         else:
             cov = np.asarray(value, dtype=float)
             if cov.shape != (p, p):
@@ -263,7 +276,25 @@ class MovementPrimitive(JumpDiffusion):
     def theta_jacobian(
         self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | None = None
     ) -> NDArray[np.float64]:
-        """J_θF = G(x), shape (K, n, P): the declared linear structure, for estimators."""
+        """J_θF = G(x), shape (K, n, P): the declared linear structure, for estimators.
+
+        The signature ``(t, x, u)`` is the one the gradient estimators call; the
+        drift is linear in θ, so the Jacobian depends on the state only.
+
+        Parameters
+        ----------
+        t : float
+            Time (unused).
+        x : ndarray, shape (K, n)
+            States.
+        u : ndarray, optional
+            Controls (unused: a primitive's drift takes no control).
+
+        Returns
+        -------
+        ndarray, shape (K, n, P)
+            ∂F/∂θ: row z_d holds a_d Φ / τ in the columns of θ_d, zeros elsewhere.
+        """
         return self.G(x)
 
     def noise_matrix(self, x: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -9,10 +9,13 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from fepg.sde.checks import count
+
+__all__ = ["gaussian_basis", "gaussian_features", "von_mises_basis", "von_mises_features"]
+
 
 def _check_basis_args(n_basis: int, overlap: float) -> None:
-    if isinstance(n_basis, bool) or not isinstance(n_basis, (int, np.integer)) or n_basis < 1:
-        raise ValueError(f"n_basis must be an int >= 1, got {n_basis!r}")
+    count(n_basis, "n_basis")
     if not 0.0 < overlap < 1.0:
         raise ValueError(f"overlap must lie in (0, 1), got {overlap!r}")
 
@@ -53,7 +56,23 @@ def gaussian_basis(
 def gaussian_features(
     x: NDArray[np.float64], centres: NDArray[np.float64], widths: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """Normalised kernels ``K_i(x) / sum_j K_j(x)``, shape (K, B) for x of shape (K,)."""
+    """Normalised kernels ``K_i(x) / sum_j K_j(x)``, shape (K, B) for x of shape (K,).
+
+    Computed as a softmax of the log-kernels, so rows stay finite (and sum to 1)
+    where every kernel underflows.
+
+    Parameters
+    ----------
+    x : ndarray, shape (K,)
+        Phase values.
+    centres, widths : ndarray, shape (B,)
+        Kernel centres c_i and widths h_i (see :func:`gaussian_basis`).
+
+    Returns
+    -------
+    ndarray, shape (K, B)
+        ``exp(-h_i (x - c_i)² / 2)`` normalised over i.
+    """
     log_k = -0.5 * widths * (x[:, None] - centres) ** 2
     return _softmax(log_k)
 
@@ -86,7 +105,22 @@ def von_mises_basis(
 def von_mises_features(
     phi: NDArray[np.float64], centres: NDArray[np.float64], widths: NDArray[np.float64]
 ) -> NDArray[np.float64]:
-    """Normalised von Mises kernels, shape (K, B) for phi of shape (K,)."""
+    """Normalised von Mises kernels, shape (K, B) for phi of shape (K,).
+
+    Computed as a softmax of the log-kernels, like :func:`gaussian_features`.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (K,)
+        Phase angles (radians).
+    centres, widths : ndarray, shape (B,)
+        Kernel centres c_i and widths h_i (see :func:`von_mises_basis`).
+
+    Returns
+    -------
+    ndarray, shape (K, B)
+        ``exp(h_i (cos(phi - c_i) - 1))`` normalised over i.
+    """
     return _softmax(widths * (np.cos(phi[:, None] - centres) - 1.0))
 
 

@@ -5,8 +5,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._base import MovementPrimitive, _positive, demonstration
+from fepg.sde.checks import positive
+
+from ._base import MovementPrimitive, demonstration
 from ._basis import von_mises_basis, von_mises_features
+
+__all__ = ["LimitCycle"]
 
 
 class LimitCycle(MovementPrimitive):
@@ -75,8 +79,8 @@ class LimitCycle(MovementPrimitive):
     ) -> None:
         self.centres, self.widths = von_mises_basis(n_basis, overlap)
         self.overlap = overlap
-        self._amplitude = _positive(amplitude, "amplitude")
-        self.mu = _positive(mu, "mu")
+        self._amplitude = positive(amplitude, "amplitude")
+        self.mu = positive(mu, "mu")
         self._v0 = None
         start = goal if start is None else start
         super().__init__(n_dofs, n_basis, tau, goal, start, alpha_z, beta_z, exploration)
@@ -88,7 +92,7 @@ class LimitCycle(MovementPrimitive):
 
     @amplitude.setter
     def amplitude(self, value: float) -> None:
-        self._amplitude = _positive(value, "amplitude")
+        self._amplitude = positive(value, "amplitude")
 
     @property
     def v0(self) -> NDArray[np.float64]:
@@ -172,7 +176,7 @@ class LimitCycle(MovementPrimitive):
             self, fitted.
         """
         t, y, yd, ydd = demonstration(t, y, yd, ydd, self.n_dofs, regularization)
-        self.tau = 1.0 / (2.0 * np.pi * _positive(frequency, "frequency"))
+        self.tau = 1.0 / (2.0 * np.pi * positive(frequency, "frequency"))
         self._set_goal(y.mean(axis=0))
         self._start = y[0].copy()
         phase = np.mod((t - t[0]) / self._tau, 2 * np.pi)

@@ -10,6 +10,8 @@ from numpy.typing import ArrayLike, NDArray
 from ._base import MovementPrimitive, demonstration
 from ._basis import gaussian_basis, gaussian_features
 
+__all__ = ["ALPHA_ONE_PERCENT", "PointAttractor"]
+
 ALPHA_ONE_PERCENT = float(np.log(100.0))
 """Canonical decay rate for which x(τ) = 1% of x(0)."""
 

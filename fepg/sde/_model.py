@@ -16,6 +16,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = ["NOISE_FORMS", "Dimensions", "JumpDiffusion", "MarkSampler", "NoiseForm", "PoissonJumps"]
+
 NoiseForm = Literal["general", "diagonal", "additive"]
 NOISE_FORMS: tuple[str, ...] = ("general", "diagonal", "additive")
 
@@ -57,7 +59,19 @@ def _as_float_array(value: object, fn_name: str, expected: tuple) -> NDArray[np.
 
 @dataclass(frozen=True)
 class Dimensions:
-    """Sizes of a model instance: state n, Brownian m, control p, counters q."""
+    """Sizes of a model instance: state n, Brownian m, control p, counters q.
+
+    Attributes
+    ----------
+    n : int
+        State dimension.
+    m : int
+        Number of Brownian motions (columns of C; m = n for diagonal noise).
+    p : int
+        Control dimension (0 when the drift takes no control).
+    q : int
+        Number of Poisson counters (0 without jumps).
+    """
 
     n: int
     m: int
@@ -129,13 +143,50 @@ class PoissonJumps:
     def jump_sizes(
         self, t: float, x: NDArray[np.float64], marks: NDArray[np.float64] | None
     ) -> NDArray[np.float64]:
-        """Jump of each counter, shape (K, n, q)."""
+        """Jump of each counter, shape (K, n, q).
+
+        Calls ``amplitude(t, x)``, or ``amplitude(t, x, marks)`` when the jumps
+        have a mark sampler.
+
+        Parameters
+        ----------
+        t : float
+            Time argument passed to the amplitude.
+        x : ndarray, shape (K, n)
+            Pre-jump states.
+        marks : ndarray, shape (K, q), or None
+            Marks per row and counter (NaN in the columns of counters that did
+            not fire); ignored when the jumps have no mark sampler.
+
+        Returns
+        -------
+        ndarray, shape (K, n, q)
+            Column ``i`` is the jump of the state caused by one event of counter i.
+        """
         if self.marks is None:
             return self.amplitude(t, x)
         return self.amplitude(t, x, marks)
 
     def draw_marks(self, rng: np.random.Generator, size: int) -> NDArray[np.float64]:
-        """Marks for ``size`` events (ones when the model has no marks)."""
+        """Marks for ``size`` events (ones when the model has no marks).
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            Generator passed to the mark sampler.
+        size : int
+            Number of events.
+
+        Returns
+        -------
+        ndarray, shape (size,)
+            One mark per event.
+
+        Raises
+        ------
+        ValueError
+            If the mark sampler does not return shape (size,).
+        """
         if self.marks is None:
             return np.ones(size)
         out = np.asarray(self.marks(rng, size), dtype=float)
@@ -226,13 +277,43 @@ class JumpDiffusion:
     def drift_at(
         self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | None
     ) -> NDArray[np.float64]:
-        """F(t, x, u), shape (K, n)."""
+        """F(t, x, u), shape (K, n), unchecked (see :meth:`probe`).
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        x : ndarray, shape (K, n)
+            States.
+        u : ndarray, shape (K, p), or None
+            Controls; not passed on when the drift takes only ``(t, x)``.
+
+        Returns
+        -------
+        ndarray, shape (K, n)
+            Whatever the user's drift returns.
+        """
         if self.takes_control:
             return self.drift(t, x, u)
         return self.drift(t, x)
 
     def diffusion_at(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """C in its declared form: (K, n, m) general, (K, n) diagonal, (n, m) additive."""
+        """C in its declared form: (K, n, m) general, (K, n) diagonal, (n, m) additive.
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        x : ndarray, shape (K, n)
+            States; not used for additive noise (``diffusion(t)`` or the
+            constant matrix).
+
+        Returns
+        -------
+        ndarray, shape (K, n, m), (K, n) or (n, m)
+            Unchecked (see :meth:`probe`); the constant matrix itself, not a
+            copy, for constant additive noise.
+        """
         if self.constant_diffusion is not None:
             return self.constant_diffusion
         if self.noise == "additive":
@@ -240,7 +321,21 @@ class JumpDiffusion:
         return self.diffusion(t, x)
 
     def diffusion_matrix(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The full C, shape (K, n, m), whatever the declared form."""
+        """The full C, shape (K, n, m), whatever the declared form.
+
+        Parameters
+        ----------
+        t : float
+            Time.
+        x : ndarray, shape (K, n)
+            States.
+
+        Returns
+        -------
+        ndarray, shape (K, n, m)
+            Diagonal noise is expanded to (K, n, n) matrices (m = n); additive
+            noise is a read-only broadcast view of the (n, m) matrix.
+        """
         c = np.asarray(self.diffusion_at(t, x), dtype=float)
         k, n = x.shape
         if self.noise == "diagonal":
@@ -255,7 +350,20 @@ class JumpDiffusion:
     def apply_diffusion(
         self, c: NDArray[np.float64], dw: NDArray[np.float64]
     ) -> NDArray[np.float64]:
-        """C dw for a batch: c in declared form, dw shape (K, m); returns (K, n)."""
+        """C dw for a batch: c in declared form, dw shape (K, m); returns (K, n).
+
+        Parameters
+        ----------
+        c : ndarray, shape (K, n, m), (K, n) or (n, m)
+            Diffusion in the declared form, as returned by :meth:`diffusion_at`.
+        dw : ndarray, shape (K, m)
+            Brownian increments (m = n for diagonal noise).
+
+        Returns
+        -------
+        ndarray, shape (K, n)
+            ``C dw`` per path.
+        """
         if self.noise == "diagonal":
             return c * dw
         if self.noise == "additive":

@@ -22,6 +22,16 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+__all__ = [
+    "BLOCK_PATHS",
+    "JumpEvents",
+    "Noise",
+    "SeedLike",
+    "concatenate",
+    "draw_noise",
+    "root_seed",
+]
+
 BLOCK_PATHS = 1024
 """Paths per random-number block (the unit of chunk-invariant seeding)."""
 

@@ -10,6 +10,8 @@ from numpy.typing import NDArray
 
 from ._noise import _EVENT_FIELDS, JumpEvents, Noise
 
+__all__ = ["Paths"]
+
 
 @dataclass(frozen=True)
 class Paths:

@@ -14,6 +14,8 @@ from ._noise import Noise, SeedLike, concatenate, draw_noise, root_seed
 from ._paths import Paths
 from ._schemes import SCHEMES, StepInputs
 
+__all__ = ["NonFiniteError", "Policy", "Step", "simulate"]
+
 Policy = Callable[[float, NDArray[np.float64]], ArrayLike]
 
 _CHECK_EVERY = 16

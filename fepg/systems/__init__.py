@@ -1,11 +1,15 @@
-"""CasADi models with exact Jacobians: the two-link arm and the RC car (DESIGN.md §6, §8).
+"""CasADi models with exact Jacobians, LQR, and the closed-loop rollout (DESIGN.md §6, §8).
 
 Each system is a discrete-time map ``s_{k+1} = T(s_k, u_k, ξ_k; ρ(t_k))`` with
-explicit standard normal noise ξ, and the continuous-time SDE it discretises
-(:meth:`DiscreteSystem.sde`, a :class:`fepg.sde.JumpDiffusion`). CasADi gives
+explicit standard normal noise ξ, ``step(t, s, u, xi)``, and the continuous-time SDE it
+discretises (:meth:`DiscreteSystem.sde`, a :class:`fepg.sde.JumpDiffusion`). CasADi gives
 the exact one-step Jacobians ``A_k = ∂s_{k+1}/∂s_k``, ``B_k = ∂s_{k+1}/∂u_k``
 along any trajectory in one call; :func:`multi_step_jacobians` chains them into
 the ``∂s_{t'}/∂u_t`` of the signed-derivative policy gradient (PGSD paper §IV).
+:func:`tracking_lqr` and :func:`iterative_lqr` give time-varying LQR controllers, and
+:func:`closed_loop_rollout` runs any feedback ``policy(t, s)`` on a system (every loop of
+:mod:`fepg.train` uses it, so they all draw noise the same way). :class:`JumpToy` is the
+quadruped-jump model of the PGSD paper's §IV-C.
 
 >>> import numpy as np
 >>> from fepg.systems import LissajousPath, TwoLinkArm, joint_reference

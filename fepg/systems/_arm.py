@@ -26,8 +26,12 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._batch import Batched, as_batch, nonnegative_vector, positive
+from fepg.sde.checks import positive
+
+from ._batch import Batched, as_batch, nonnegative_vector
 from ._discrete import INTEGRATORS, DiscreteSystem
+
+__all__ = ["ELBOWS", "ArmParameters", "TwoLinkArm"]
 
 ELBOWS: tuple[str, ...] = ("down", "up")
 
@@ -206,7 +210,23 @@ class TwoLinkArm(DiscreteSystem):
         return out[0] if single else out
 
     def inverse_dynamics(self, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> NDArray:
-        """Torques ``τ = M q̈ + C q̇ + g + b q̇``: arrays (K, 2) -> (K, 2)."""
+        """Torques ``τ = M q̈ + C q̇ + g + b q̇``: arrays (K, 2) -> (K, 2).
+
+        Parameters
+        ----------
+        q : array_like, shape (K, 2) or (2,)
+            Joint angles [rad].
+        qd : array_like, shape (K, 2)
+            Joint velocities [rad/s], one row per row of ``q`` (shape (2,) when
+            ``q`` is a single point).
+        qdd : array_like, shape (K, 2)
+            Joint accelerations [rad/s²], like ``qd``.
+
+        Returns
+        -------
+        ndarray, shape (K, 2) (or (2,) for a single ``q``)
+            Joint torques [N m] that produce ``qdd`` without noise.
+        """
         qb, single = as_batch(q, 2, "q")
         k = qb.shape[0]
         qdb = as_batch(qd, 2, "qd", rows=k)[0]
@@ -224,7 +244,27 @@ class TwoLinkArm(DiscreteSystem):
     def kinematics(
         self, q: ArrayLike, qd: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """Position (K, 2), Jacobian ``J = ∂p/∂q`` (K, 2, 2) and ``J̇ q̇`` (K, 2)."""
+        """Position (K, 2), Jacobian ``J = ∂p/∂q`` (K, 2, 2) and ``J̇ q̇`` (K, 2).
+
+        Parameters
+        ----------
+        q : array_like, shape (K, 2) or (2,)
+            Joint angles [rad].
+        qd : array_like, shape (K, 2)
+            Joint velocities [rad/s], one row per row of ``q`` (shape (2,) when
+            ``q`` is a single point).
+
+        Returns
+        -------
+        p : ndarray, shape (K, 2)
+            End-effector position ``(x, y)`` [m].
+        J : ndarray, shape (K, 2, 2)
+            ``∂p/∂q``.
+        Jdot_qd : ndarray, shape (K, 2)
+            ``J̇ q̇``, so that the hand acceleration is ``J q̈ + J̇ q̇``.
+
+        The outputs keep the batch axis even for a single point (K = 1).
+        """
         qb = as_batch(q, 2, "q")[0]
         qdb = as_batch(qd, 2, "qd", rows=qb.shape[0])[0]
         return self._kinematics(qb.shape[0], qb, qdb)

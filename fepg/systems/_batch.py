@@ -17,6 +17,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+__all__ = ["Batched", "as_batch", "as_sequence", "nonnegative_vector"]
+
 _CACHE_SIZE = 16
 """Mapped Functions kept per :class:`Batched` (one per batch size K)."""
 
@@ -147,14 +149,6 @@ def as_sequence(
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
     return arr, single
-
-
-def positive(value: float, name: str) -> float:
-    """``float(value)``, checked finite and > 0."""
-    v = float(value)
-    if not np.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-    return v
 
 
 def nonnegative_vector(value: ArrayLike, size: int, name: str) -> NDArray[np.float64]:

@@ -35,9 +35,13 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._batch import Batched, as_batch, positive
+from fepg.sde.checks import positive
+
+from ._batch import Batched, as_batch
 from ._discrete import DiscreteSystem
 from ._track import FigureEightTrack
+
+__all__ = ["CarParameters", "RCCar"]
 
 
 @dataclass(frozen=True)

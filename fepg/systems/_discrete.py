@@ -27,6 +27,8 @@ from fepg.sde import JumpDiffusion
 
 from ._batch import _CACHE_SIZE, Batched, as_batch, as_sequence
 
+__all__ = ["INTEGRATORS", "DiscreteSystem"]
+
 INTEGRATORS: tuple[str, ...] = ("euler", "semi_implicit")
 
 

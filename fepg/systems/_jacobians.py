@@ -17,6 +17,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fepg.sde.checks import count
+
+__all__ = ["multi_step_jacobians"]
+
 
 def multi_step_jacobians(
     A: ArrayLike, B: ArrayLike, horizon: int, *, fill: float = np.nan
@@ -59,8 +63,7 @@ def multi_step_jacobians(
             f"B must have shape (..., T, n, m) = {(*a.shape[:-1], 'm')} to match A of shape "
             f"{a.shape}, got shape {b.shape}"
         )
-    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
-        raise ValueError(f"horizon must be an int >= 1, got {horizon!r}")
+    horizon = count(horizon, "horizon")
     n_steps = a.shape[-3]
     out = np.full((*b.shape[:-2], horizon, *b.shape[-2:]), fill, dtype=float)
     out[..., 0, :, :] = b

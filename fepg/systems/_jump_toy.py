@@ -47,6 +47,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fepg.sde.checks import count, nonnegative, positive
+
+__all__ = ["JUMP_FLIPPED", "JUMP_SHORT", "JUMP_STATE_NAMES", "JUMP_SUCCESS", "JumpToy"]
+
 JUMP_SHORT: int = -1
 """Outcome code: the front feet did not clear the step (pitch too small)."""
 JUMP_SUCCESS: int = 0
@@ -101,11 +105,8 @@ class JumpToy:
 
     def __post_init__(self) -> None:
         for name in ("gyration", "push_rate", "reach", "clearance", "flip_pitch", "gravity"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v <= 0:
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
-        if not np.isfinite(self.u_noise) or self.u_noise < 0:
-            raise ValueError(f"u_noise must be finite and >= 0, got {self.u_noise!r}")
+            positive(getattr(self, name), name)
+        nonnegative(self.u_noise, "u_noise")
         if not np.isfinite(self.x_min):
             raise ValueError(f"x_min must be finite, got {self.x_min!r}")
         for name in ("pitch_range", "com_range", "velocity_range", "height_range"):
@@ -124,8 +125,7 @@ class JumpToy:
         self, n: int, seed: int | np.random.Generator | None = None
     ) -> NDArray[np.float64]:
         """n states drawn uniformly from the ranges: (n, 4) columns :data:`JUMP_STATE_NAMES`."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"n must be an int >= 1, got {n!r}")
+        count(n, "n")
         r = self._ranges
         return r[:, 0] + (r[:, 1] - r[:, 0]) * _gen(seed).random((int(n), 4))
 

@@ -28,19 +28,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fepg.sde.checks import count, weight_matrix
 
-def _weight(mat: ArrayLike, size: int, name: str) -> NDArray[np.float64]:
-    a = np.asarray(mat, dtype=float)
-    if a.shape == (size,):
-        a = np.diag(a)
-    if a.shape != (size, size) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite with shape ({size}, {size}) or ({size},)")
-    return a
+__all__ = ["IterativeLQR", "TrackingLQR", "iterative_lqr", "riccati_gains", "tracking_lqr"]
 
 
 def _control_weight(R: ArrayLike, m: int) -> NDArray[np.float64]:
     """R as (m, m), checked positive definite (the LQ subproblems need R ≻ 0)."""
-    r = _weight(R, m, "R")
+    r = weight_matrix(R, m, "R")
     if np.any(np.linalg.eigvalsh((r + r.T) / 2) <= 0):
         raise ValueError("R must be positive definite")
     return r
@@ -81,11 +76,11 @@ def riccati_gains(
     if b.ndim != 3 or b.shape[:2] != (n_steps, n):
         raise ValueError(f"B must have shape ({n_steps}, {n}, m), got shape {b.shape}")
     m = b.shape[2]
-    q = _weight(Q, n, "Q")
+    q = weight_matrix(Q, n, "Q")
     r = _control_weight(R, m)
     p = np.empty((n_steps + 1, n, n))
     k_gain = np.empty((n_steps, m, n))
-    p[-1] = q if Q_final is None else _weight(Q_final, n, "Q_final")
+    p[-1] = q if Q_final is None else weight_matrix(Q_final, n, "Q_final")
     for k in range(n_steps - 1, -1, -1):
         pb = p[k + 1] @ b[k]
         k_gain[k] = np.linalg.solve(r + b[k].T @ pb, pb.T @ a[k])
@@ -275,10 +270,9 @@ def iterative_lqr(
     x0 = np.asarray(s0, dtype=float)
     if x0.shape != (n,):
         raise ValueError(f"s0 must have shape ({n},), got shape {x0.shape}")
-    q, r = _weight(Q, n, "Q"), _control_weight(R, m)
-    q_final = q if Q_final is None else _weight(Q_final, n, "Q_final")
-    if isinstance(n_iter, bool) or not isinstance(n_iter, (int, np.integer)) or n_iter < 1:
-        raise ValueError(f"n_iter must be an int >= 1, got {n_iter!r}")
+    q, r = weight_matrix(Q, n, "Q"), _control_weight(R, m)
+    q_final = q if Q_final is None else weight_matrix(Q_final, n, "Q_final")
+    count(n_iter, "n_iter")
     steps = np.array([1.0, 0.5, 0.25, 0.1, 1 / 30])
     times = t0 + system.dt * np.arange(n_steps)
 

@@ -13,8 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fepg.sde.checks import positive
+
 from ._arm import TwoLinkArm
-from ._batch import positive
+
+__all__ = ["JointReference", "LissajousPath", "joint_reference"]
 
 
 @dataclass(frozen=True)

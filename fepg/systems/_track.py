@@ -22,10 +22,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
 
-from ._batch import positive
+from fepg.sde.checks import positive
 
-N_PARAMS = 9
-"""Size of ρ(t) = (X, Y, ψ, Ẋ, Ẏ, ω, Ẍ, Ÿ, ω̇) of the reference."""
+__all__ = ["FigureEightTrack"]
 
 
 class FigureEightTrack:

@@ -8,6 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fepg.sde.checks import positive
 from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
 
 from ._tracking import TrackingTask
@@ -93,9 +94,7 @@ class ArmFeatures:
         if not (self.q.shape == self.qd.shape == self.qdd.shape):
             raise ValueError("q, qd and qdd must have the same shape")
         for name in ("dt", "kp", "kd", "acc_scale", "bias_scale"):
-            v = getattr(self, name)
-            if not np.isfinite(v) or v <= 0:
-                raise ValueError(f"{name} must be finite and > 0, got {v!r}")
+            positive(getattr(self, name), name)
         bad = [t for t in self.terms if t not in ARM_TERMS]
         if bad or len(set(self.terms)) != len(self.terms):
             raise ValueError(f"terms must be distinct names from {ARM_TERMS}, got {self.terms!r}")

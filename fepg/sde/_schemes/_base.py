@@ -25,6 +25,8 @@ from numpy.typing import NDArray
 from .._model import JumpDiffusion
 from .._noise import JumpEvents, Noise
 
+__all__ = ["Scheme", "StepInputs", "event_jumps"]
+
 
 @dataclass
 class StepInputs:
@@ -117,7 +119,35 @@ class Scheme(ABC):
         u: NDArray[np.float64] | None,
         out: NDArray[np.float64] | None = None,
     ) -> NDArray[np.float64]:
-        """Advance the batch ``x`` (K, n) over step ``k``; return the new states."""
+        """Advance the batch ``x`` (K, n) over step ``k``; return the new states.
+
+        Subclasses without a docstring of their own inherit this one.
+
+        Parameters
+        ----------
+        inputs : StepInputs
+            The model and the chunk's recorded noise; step ``k`` reads
+            ``inputs.dw[k]`` (K, m) and, where the scheme uses them, the events
+            of step k and ``inputs.iterated[k]`` (K, m, m).
+        k : int
+            Step index (from ``t[k]`` to ``t[k+1]``).
+        t : float
+            Start time of the step.
+        dt : float
+            Length of the step.
+        x : ndarray, shape (K, n)
+            States at ``t``; never modified in place.
+        u : ndarray, shape (K, p), or None
+            Controls held over the step; None when the drift takes only ``(t, x)``.
+        out : ndarray, shape (K, n), optional
+            Where to write the new states. Schemes that cannot write there
+            ignore it and return a new array.
+
+        Returns
+        -------
+        ndarray, shape (K, n)
+            States at ``t + dt`` (``out`` when the scheme wrote into it).
+        """
 
 
 def event_jumps(

@@ -6,6 +6,8 @@ import numpy as np
 
 from ._base import Scheme, StepInputs, event_jumps
 
+__all__ = ["Euler", "euler_diffusion_step"]
+
 
 def euler_diffusion_step(model, t, dt, x, u, dw, out=None):
     """x + F(t, x, u) dt + C(t, x) dw for a batch, written into ``out`` when given."""

@@ -7,6 +7,8 @@ import numpy as np
 from ._base import Scheme, StepInputs, event_jumps
 from ._euler import euler_diffusion_step
 
+__all__ = ["JumpAdaptedEuler"]
+
 
 class JumpAdaptedEuler(Scheme):
     """Euler–Maruyama between jumps, each jump applied at its exact time.

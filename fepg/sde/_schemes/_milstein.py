@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from ._base import Scheme, StepInputs
 
+__all__ = ["Milstein"]
+
 
 class Milstein(Scheme):
     r"""Milstein for diagonal noise, batched over paths.

@@ -6,6 +6,8 @@ import numpy as np
 
 from ._base import Scheme, StepInputs
 
+__all__ = ["SRI2"]
+
 
 class SRI2(Scheme):
     r"""Rößler (2010) SRI2: explicit, derivative-free, strong order 1, general noise.
