@@ -44,9 +44,11 @@ class GradientEstimate:
     value : float
         Estimate of the objective (E[L], or the free energy ξ).
     value_stderr : float
+        Standard error of ``value``.
     ess : float
         Effective sample size 1 / Σ wᵢ² (K for equal weights).
     n_paths : int
+        Number of rollouts K.
     per_sample : ndarray, shape (K, P)
         The per-rollout terms g_i whose (weighted) mean is the gradient.
     weights : ndarray, shape (K,)
@@ -117,7 +119,29 @@ class LikelihoodRatio:
     def __call__(
         self, cost: ArrayLike, score: ArrayLike, cost_grad: ArrayLike | None = None
     ) -> GradientEstimate:
-        """Estimate from costs (K,), scores (K, P) and optional ∇_θL (K, P)."""
+        """Estimate from costs (K,), scores (K, P) and optional ∇_θL (K, P).
+
+        Parameters
+        ----------
+        cost : array_like, shape (K,)
+            Rollout costs L_i, K >= 2, finite.
+        score : array_like, shape (K, P)
+            Scores s_i (e.g. Girsanov or ``ε/σ``), finite.
+        cost_grad : array_like, shape (K, P), optional
+            ∇_θL_i, the cost's explicit dependence on θ; zero when omitted.
+
+        Returns
+        -------
+        GradientEstimate
+            ``gradient`` = mean of ``per_sample`` g_i = ∇_θL_i + (L_i − b_i) s_i,
+            ``stderr`` their standard error (ddof = 1), ``value`` = mean cost,
+            equal weights 1/K and ``ess`` = K.
+
+        Raises
+        ------
+        ValueError
+            If the shapes disagree, K < 2 or an input holds NaN or inf.
+        """
         cost, score, cost_grad = _check_batch(cost, score, cost_grad)
         k = cost.size
         if self.baseline == "none":
@@ -189,7 +213,30 @@ class FreeEnergy:
     def __call__(
         self, cost: ArrayLike, score: ArrayLike, cost_grad: ArrayLike | None = None
     ) -> GradientEstimate:
-        """Estimate from costs (K,), scores (K, P) and optional ∇_θL (K, P)."""
+        """Estimate from costs (K,), scores (K, P) and optional ∇_θL (K, P).
+
+        Parameters
+        ----------
+        cost : array_like, shape (K,)
+            Rollout costs L_i, K >= 2, finite.
+        score : array_like, shape (K, P)
+            Scores s_i, finite; centred over the batch when ``center_score``.
+        cost_grad : array_like, shape (K, P), optional
+            ∇_θL_i, the cost's explicit dependence on θ; zero when omitted.
+
+        Returns
+        -------
+        GradientEstimate
+            ``gradient`` = Σ wᵢ gᵢ with gᵢ = ∇_θL_i ∓ (1/ρ) sᵢ (``per_sample``) and
+            w = softmax(∓ρL) (``weights``; − for ``"seeking"``), ``value`` = the
+            free energy ξ (or ξ⁺), standard errors by the delta method, ``ess`` =
+            1 / Σ wᵢ²; ρ is :meth:`effective_rho` of the batch.
+
+        Raises
+        ------
+        ValueError
+            If the shapes disagree, K < 2 or an input holds NaN or inf.
+        """
         cost, score, cost_grad = _check_batch(cost, score, cost_grad)
         k = cost.size
         rho = self.effective_rho(cost)

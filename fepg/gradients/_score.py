@@ -200,7 +200,27 @@ def score_accumulator(
 
     ``simulate(..., accumulate={"score": score_accumulator(model)})`` gives the
     score in ``paths.totals["score"]`` without storing the paths. Use it with
-    ``method="euler"`` only: the score is that of the Euler transition density.
+    ``method="euler"`` only: the score is that of the Euler transition density
+    (nothing here checks the method, unlike :func:`girsanov_score`).
+
+    Parameters
+    ----------
+    model : JumpDiffusion
+        The model that will be simulated (θ as when simulated).
+    jacobian : callable, optional
+        ``(t, x, u) -> (K, n, P)``; default the model's ``theta_jacobian``.
+
+    Returns
+    -------
+    callable
+        ``accumulate(step: Step) -> ndarray (K, P)``: the step's score increment
+        ``(C⁺ J_θF)ᵀ Δw``; it raises :class:`SingularMeasureError` when J_θF
+        leaves the range of C (or the model has no noise).
+
+    Raises
+    ------
+    TypeError
+        If no ``jacobian`` is given and the model declares no ``theta_jacobian``.
     """
     jac = _resolve_jacobian(model, jacobian)
     constant = _constant_pinv(model)

@@ -246,6 +246,8 @@ class TwoLinkArm(DiscreteSystem):
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Position (K, 2), Jacobian ``J = ∂p/∂q`` (K, 2, 2) and ``J̇ q̇`` (K, 2).
 
+        The outputs keep the batch axis even for a single point (K = 1).
+
         Parameters
         ----------
         q : array_like, shape (K, 2) or (2,)
@@ -262,8 +264,6 @@ class TwoLinkArm(DiscreteSystem):
             ``∂p/∂q``.
         Jdot_qd : ndarray, shape (K, 2)
             ``J̇ q̇``, so that the hand acceleration is ``J q̈ + J̇ q̇``.
-
-        The outputs keep the batch axis even for a single point (K = 1).
         """
         qb = as_batch(q, 2, "q")[0]
         qdb = as_batch(qd, 2, "qd", rows=qb.shape[0])[0]

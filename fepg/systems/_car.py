@@ -216,6 +216,18 @@ class RCCar(DiscreteSystem):
         """Error states of world states ``x`` (K, 6) at times ``t`` (float or (K,)).
 
         e_ψ is wrapped to (−π, π].
+
+        Parameters
+        ----------
+        t : float or array_like, shape (K,)
+            Times of the reference pose, shared or one per state.
+        x : array_like, shape (K, 6) or (6,)
+            World states ``(X, Y, ψ, v_x, v_y, r)``.
+
+        Returns
+        -------
+        ndarray, shape (K, 6) (or (6,) for a single ``x``)
+            ``e = Φ(x; ρ(t)) = (e_lon, e_lat, e_ψ, ė_lon, ė_lat, ė_ψ)``.
         """
         xb, single = as_batch(x, 6, "x")
         k = xb.shape[0]
@@ -224,14 +236,45 @@ class RCCar(DiscreteSystem):
         return e[0] if single else e
 
     def to_world(self, t: ArrayLike, e: ArrayLike) -> NDArray[np.float64]:
-        """World states (K, 6) of error states ``e`` (K, 6) at times ``t``."""
+        """World states (K, 6) of error states ``e`` (K, 6) at times ``t``.
+
+        The inverse of :meth:`to_error` (ψ is not wrapped).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (K,)
+            Times of the reference pose, shared or one per state.
+        e : array_like, shape (K, 6) or (6,)
+            Error states ``(e_lon, e_lat, e_ψ, ė_lon, ė_lat, ė_ψ)``.
+
+        Returns
+        -------
+        ndarray, shape (K, 6) (or (6,) for a single ``e``)
+            ``x = Φ⁻¹(e; ρ(t)) = (X, Y, ψ, v_x, v_y, r)``.
+        """
         eb, single = as_batch(e, 6, "e")
         k = eb.shape[0]
         x = self._world(k, eb, self.parameters(self._times(t, k)))[0]
         return x[0] if single else x
 
     def world_drift(self, x: ArrayLike, u: ArrayLike) -> NDArray[np.float64]:
-        """World-frame dynamics f(x, u): x (K, 6), u (K, 2) -> (K, 6)."""
+        """World-frame dynamics f(x, u): x (K, 6), u (K, 2) -> (K, 6).
+
+        Deterministic part only (no noise); independent of time and reference.
+
+        Parameters
+        ----------
+        x : array_like, shape (K, 6) or (6,)
+            World states ``(X, Y, ψ, v_x, v_y, r)``.
+        u : array_like, shape (K, 2)
+            Controls ``(throttle, δ)``, one row per row of ``x`` (shape (2,)
+            when ``x`` is a single state).
+
+        Returns
+        -------
+        ndarray, shape (K, 6) (or (6,) for a single ``x``)
+            ``ẋ`` of the dynamic bicycle model.
+        """
         xb, single = as_batch(x, 6, "x")
         ub = as_batch(u, 2, "u", rows=xb.shape[0])[0]
         out = self._world_drift(xb.shape[0], xb, ub)[0]

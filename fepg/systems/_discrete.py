@@ -273,12 +273,45 @@ class DiscreteSystem:
         return a, b
 
     def drift(self, t: float, s: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray:
-        """Continuous-time drift F, batched: s (K, n), u (K, p) -> (K, n)."""
+        """Continuous-time drift F, batched: s (K, n), u (K, p) -> (K, n).
+
+        The drift of :meth:`sde`; inputs are not checked (no conversion, no
+        finiteness test), as in the hot loop of :func:`fepg.sde.simulate`.
+
+        Parameters
+        ----------
+        t : float
+            Time, shared by the batch; gives ρ(t) for time-varying systems.
+        s : ndarray, shape (K, n)
+            States.
+        u : ndarray, shape (K, p)
+            Controls.
+
+        Returns
+        -------
+        ndarray, shape (K, n)
+            ``F(s, u; ρ(t))``.
+        """
         k = s.shape[0]
         return self._drift(k, s, u, self._rho(np.array([t])))[0]
 
     def diffusion(self, t: float, s: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Continuous-time diffusion G, batched: s (K, n) -> (K, n, m)."""
+        """Continuous-time diffusion G, batched: s (K, n) -> (K, n, m).
+
+        The diffusion of :meth:`sde` (``noise="general"``); inputs are not checked.
+
+        Parameters
+        ----------
+        t : float
+            Time, shared by the batch; gives ρ(t) for time-varying systems.
+        s : ndarray, shape (K, n)
+            States.
+
+        Returns
+        -------
+        ndarray, shape (K, n, m)
+            ``G(s; ρ(t))``, also for m = 1.
+        """
         k = s.shape[0]
         g = self._diffusion(k, s, self._rho(np.array([t])))[0]
         return g if g.ndim == 3 else g[:, :, None]  # m = 1 comes back as a vector

@@ -84,6 +84,7 @@ class JumpToy:
     x_min : float
         CoM positions ``x <= x_min`` (m) ahead of the hind feet flip.
     gravity : float
+        g (m/s²).
     u_noise : float
         Standard deviation (m) of the execution noise on u.
     pitch_range, com_range, velocity_range, height_range : tuple of float
@@ -124,7 +125,20 @@ class JumpToy:
     def sample_states(
         self, n: int, seed: int | np.random.Generator | None = None
     ) -> NDArray[np.float64]:
-        """n states drawn uniformly from the ranges: (n, 4) columns :data:`JUMP_STATE_NAMES`."""
+        """n states drawn uniformly from the ranges: (n, 4) columns :data:`JUMP_STATE_NAMES`.
+
+        Parameters
+        ----------
+        n : int
+            Number of states (>= 1).
+        seed : int, Generator or None
+            Randomness, through ``numpy.random.default_rng(seed)``.
+
+        Returns
+        -------
+        ndarray, shape (n, 4)
+            Columns ``(p0, x0, v, h)``, each uniform over its ``*_range``.
+        """
         count(n, "n")
         r = self._ranges
         return r[:, 0] + (r[:, 1] - r[:, 0]) * _gen(seed).random((int(n), 4))
@@ -159,7 +173,19 @@ class JumpToy:
         """Peak body pitch (rad) of the jump: s (4,)/(N, 4), u scalar/(N,) -> scalar/(N,).
 
         ``p0 + (ω_push + v/r)² r² / (2 g (x0 + u))``, ``inf`` when
-        ``x0 + u <= x_min``.
+        ``x0 + u <= x_min``. No execution noise is added (see :meth:`outcome`).
+
+        Parameters
+        ----------
+        s : array_like, shape (N, 4) or (4,)
+            States ``(p0, x0, v, h)``.
+        u : float or array_like, shape (N,)
+            Weight shift (m) per state; a scalar is used for every state.
+
+        Returns
+        -------
+        ndarray, shape (N,) (a numpy float for a single state)
+            Peak pitch (rad), ``inf`` where nothing stops the rotation.
         """
         sb, single = self.check_states(s)
         ub = np.broadcast_to(np.asarray(u, dtype=float), (sb.shape[0],))
@@ -178,7 +204,23 @@ class JumpToy:
         """Outcome codes (−1 short, 0 success, +1 flipped): s (N, 4), u (N,) -> (N,) int.
 
         ``u`` gets the execution noise ``N(0, u_noise²)`` from ``seed`` first
-        (none when ``u_noise = 0``); a single state gives a 0-d array.
+        (none when ``u_noise = 0``); a single state gives a numpy integer.
+
+        Parameters
+        ----------
+        s : array_like, shape (N, 4) or (4,)
+            States ``(p0, x0, v, h)``.
+        u : float or array_like, shape (N,)
+            Commanded weight shift (m) per state; a scalar is used for every state.
+        seed : int, Generator or None
+            Randomness of the execution noise, through ``numpy.random.default_rng``.
+
+        Returns
+        -------
+        ndarray of int, shape (N,)
+            :data:`JUMP_FLIPPED` (+1) where the peak pitch exceeds ``flip_pitch``,
+            else :data:`JUMP_SHORT` (−1) where ``reach · sin(min(p_peak, π/2))``
+            is below ``h + clearance``, else :data:`JUMP_SUCCESS` (0).
         """
         sb, single = self.check_states(s)
         ub = np.broadcast_to(np.asarray(u, dtype=float), (sb.shape[0],)).copy()

@@ -96,6 +96,7 @@ class TrackingLQR:
     Attributes
     ----------
     gains : ndarray, shape (T, m, n)
+        K_k, one feedback gain per step.
     states : ndarray, shape (T+1, n)
         Reference states s*_0 .. s*_T.
     feedforward : ndarray, shape (T, m)
@@ -185,13 +186,20 @@ class IterativeLQR(TrackingLQR):
 
     Attributes
     ----------
-    gains, states, feedforward
-        As :class:`TrackingLQR`: ``u_k = ū_k − K_k (s_k − s̄_k)`` about the nominal
-        (``states`` s̄ (T+1, n), ``feedforward`` ū (T, m)).
+    gains : ndarray, shape (T, m, n)
+        K_k of ``u_k = ū_k − K_k (s_k − s̄_k)`` about the nominal (the gains of
+        the last accepted iteration; zero when none was accepted).
+    states : ndarray, shape (T+1, n)
+        The nominal states s̄_0 .. s̄_T (noise-free rollout of ``feedforward``).
+    feedforward : ndarray, shape (T, m)
+        The nominal controls ū_k.
+    dt, t0 : float
+        As :class:`TrackingLQR`: step of the system and time of step 0.
     costs : ndarray, shape (I+1,)
         The nominal's cost before the first iteration and after each accepted one.
     converged : bool
-        The relative decrease of the last iteration fell below ``tol``.
+        The last iteration lowered J by less than ``tol · J``, or no step length
+        lowered J at all.
     """
 
     costs: NDArray[np.float64]

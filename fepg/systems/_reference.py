@@ -80,6 +80,7 @@ class JointReference:
     Attributes
     ----------
     t : ndarray, shape (T,)
+        Times of the reference points.
     q, qd, qdd : ndarray, shape (T, 2)
         Desired joint angles, velocities and accelerations.
     ee : ndarray, shape (T, 2)

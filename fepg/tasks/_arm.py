@@ -101,7 +101,22 @@ class ArmFeatures:
 
     @classmethod
     def from_reference(cls, reference: Any, dt: float, **kwargs: Any) -> ArmFeatures:
-        """From a :class:`fepg.systems.JointReference` of one lap (``t = dt * arange(N)``)."""
+        """From a :class:`fepg.systems.JointReference` of one lap (``t = dt * arange(N)``).
+
+        Parameters
+        ----------
+        reference : JointReference
+            Anything with ``q``, ``qd`` and ``qdd`` of shape (N, 2); its ``t`` is
+            not read (the reference is taken to be sampled every ``dt``).
+        dt : float
+            Step of the reference (the system's dt).
+        **kwargs
+            The other fields (``kp``, ``kd``, ``acc_scale``, ``bias_scale``, ``terms``).
+
+        Returns
+        -------
+        ArmFeatures
+        """
         return cls(q=reference.q, qd=reference.qd, qdd=reference.qdd, dt=dt, **kwargs)
 
     @property

@@ -247,6 +247,19 @@ class CarFeatures:
 
         ``(a_lon, a_lat) = R(ψ_r(t+τ))ᵀ (p − p_r(t+τ))``, ``a_ψ = wrap(ψ − ψ_r(t+τ))``
         with ``p = p_r(t) + R(ψ_r(t)) (e_lon, e_lat)``, ``ψ = ψ_r(t) + e_ψ``.
+
+        Parameters
+        ----------
+        t : float or array_like, shape (K,)
+            Current times, shared or one per state.
+        s : array_like, shape (6,) or (K, 6)
+            Error states; only ``(e_lon, e_lat, e_ψ)`` enter.
+
+        Returns
+        -------
+        ndarray, shape (K, 3) (or (3,) for a 1-d ``s``)
+            ``(a_lon, a_lat, a_ψ)`` [m, m, rad] with τ = ``lookahead``, unscaled
+            (rows 8–10 of the features are ``−c_a a_lon, −c_a a_lat, −c_aψ a_ψ``).
         """
         sb, tt, single = self._inputs(t, s)
         rot, offset, neg_delta = self._ahead_rotation(tt)

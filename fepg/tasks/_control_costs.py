@@ -101,6 +101,20 @@ class ControlCost:
         Defaults: changes up to 0.05 throttle and 0.02 rad steering per step (2.5 /s
         and 1 rad/s at 50 Hz) are free; weights 10 (an excess of 0.01 costs 1e-3,
         about the PD controller's tracking cost per step).
+
+        Parameters
+        ----------
+        params : CarParameters
+            Anything with ``throttle_range`` and ``steering_range`` (lo, hi) pairs.
+        max_change : float or array_like, shape (2,)
+            δ for (throttle, steering) per step.
+        range_weight, change_weight : float or array_like, shape (2,)
+            w_r, w_c.
+
+        Returns
+        -------
+        ControlCost
+            With m = 2 controls (throttle, steering).
         """
         lo = (params.throttle_range[0], params.steering_range[0])
         hi = (params.throttle_range[1], params.steering_range[1])
@@ -134,7 +148,20 @@ class ControlCost:
         return np.maximum(np.abs(diff) - self.max_change, 0.0) * np.sign(diff)
 
     def values(self, u: ArrayLike, previous: ArrayLike | None = None) -> NDArray[np.float64]:
-        """Per-step cost c_t (T,) of controls u (T, m) (u_0's change term needs ``previous``)."""
+        """Per-step cost c_t (T,) of controls u (T, m) (u_0's change term needs ``previous``).
+
+        Parameters
+        ----------
+        u : array_like, shape (T, m)
+            Controls u_0 .. u_{T−1}, finite.
+        previous : array_like, shape (m,), optional
+            The control before u_0; without it u_0 has no change term.
+
+        Returns
+        -------
+        ndarray, shape (T,)
+            ``c_range(u_t) + c_change(u_t)`` per step.
+        """
         ub, diff = self._inputs(u, previous)
         over = np.maximum(ub - self.upper, 0.0) ** 2 + np.maximum(self.lower - ub, 0.0) ** 2
         out = over @ self.range_weight
@@ -143,7 +170,22 @@ class ControlCost:
         return out
 
     def gradient(self, u: ArrayLike, previous: ArrayLike | None = None) -> NDArray[np.float64]:
-        """Exact ``∂/∂u_t Σ_k c_k`` (T, m) for controls u (T, m) (``previous`` held fixed)."""
+        """Exact ``∂/∂u_t Σ_k c_k`` (T, m) for controls u (T, m) (``previous`` held fixed).
+
+        Parameters
+        ----------
+        u : array_like, shape (T, m)
+            Controls u_0 .. u_{T−1}, finite.
+        previous : array_like, shape (m,), optional
+            The control before u_0 (a constant, not differentiated); without it
+            u_0 has no change term.
+
+        Returns
+        -------
+        ndarray, shape (T, m)
+            The gradient of ``values(u, previous).sum()`` with respect to each u_t,
+            factor 2 of the quadratic terms included.
+        """
         ub, diff = self._inputs(u, previous)
         grad = (
             2

@@ -50,11 +50,13 @@ class JumpTask:
     Attributes
     ----------
     toy : JumpToy
+        The model the trials run on.
     train_states : ndarray, shape (N, 4)
         One trial each, in order.
     test_states : ndarray, shape (M, 4)
         Unseen states for :meth:`success_rate`.
     theta0 : ndarray, shape (d,)
+        Start parameters (d = ``toy.n_features``); zeros when not given.
     """
 
     toy: JumpToy
@@ -69,7 +71,20 @@ class JumpTask:
     def success_rate(
         self, theta: ArrayLike, seed: int | np.random.Generator | None = None
     ) -> float:
-        """:func:`jump_success_rate` of θ on the test states."""
+        """:func:`jump_success_rate` of θ on the test states.
+
+        Parameters
+        ----------
+        theta : array_like, shape (d,)
+            Parameters of the policy ``u = θᵀ φ(s)``.
+        seed : int, Generator or None
+            Execution noise, one draw per test state.
+
+        Returns
+        -------
+        float
+            Fraction of the M test states whose jump succeeds.
+        """
         return jump_success_rate(self.toy, theta, self.test_states, seed=seed)
 
 

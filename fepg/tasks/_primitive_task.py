@@ -30,11 +30,13 @@ class Batch:
     Attributes
     ----------
     cost : ndarray, shape (K,)
+        Cost of each rollout: state cost plus control cost.
     score : ndarray, shape (K, P)
         Girsanov score of each rollout (causal: truncated at ``until``).
     cost_grad : ndarray, shape (K, P)
         Explicit ∇_θL (the control cost).
     paths : Paths
+        The K rollouts (every state stored, noise recorded).
     """
 
     cost: NDArray[np.float64]
@@ -102,7 +104,25 @@ class PrimitiveTask:
         return 0.5 * self.control_weight * float(theta @ theta) * self.duration
 
     def check_theta(self, theta: ArrayLike, name: str = "theta") -> NDArray[np.float64]:
-        """θ as a new float array of shape (P,), checked finite."""
+        """θ as a new float array of shape (P,), checked finite.
+
+        Parameters
+        ----------
+        theta : array_like, shape (P,)
+            The parameters given.
+        name : str
+            The argument's name, for the error message.
+
+        Returns
+        -------
+        ndarray, shape (P,)
+            A copy of ``theta`` as floats.
+
+        Raises
+        ------
+        ValueError
+            If the shape is not (P,) or an entry is NaN or inf.
+        """
         return parameters(theta, (self.n_params,), name)
 
     def fingerprint(self) -> dict:

@@ -123,12 +123,43 @@ class TrackingTask:
         return self.theta0.shape
 
     def targets(self, n_steps: int, t0: float = 0.0) -> NDArray[np.float64]:
-        """The reference s* at ``t0 + k dt``, k = 0 .. n_steps: shape (n_steps+1, n)."""
+        """The reference s* at ``t0 + k dt``, k = 0 .. n_steps: shape (n_steps+1, n).
+
+        Parameters
+        ----------
+        n_steps : int
+            Number of steps N >= 1.
+        t0 : float
+            Time of step 0.
+
+        Returns
+        -------
+        ndarray, shape (N+1, n)
+            ``features.targets`` at the N + 1 times.
+        """
         times = t0 + self.dt * np.arange(count(n_steps, "n_steps") + 1)
         return np.asarray(self.features.targets(times), dtype=float)
 
     def check_theta(self, theta: ArrayLike, name: str = "theta") -> NDArray[np.float64]:
-        """θ as a float array of shape (d, m), finite, masked entries zero (a copy)."""
+        """θ as a float array of shape (d, m), finite, masked entries zero (a copy).
+
+        Parameters
+        ----------
+        theta : array_like, shape (d, m)
+            The parameters given.
+        name : str
+            The argument's name, for the error message.
+
+        Returns
+        -------
+        ndarray, shape (d, m)
+            A new float array with the entries outside :attr:`mask` set to zero.
+
+        Raises
+        ------
+        ValueError
+            If the shape is not (d, m) or an entry is NaN or inf.
+        """
         th = finite_array(theta, name)
         if th.shape != self.theta_shape:
             raise ValueError(f"{name} must have shape {self.theta_shape}, got shape {th.shape}")

@@ -33,6 +33,7 @@ class LearningResult:
     states : ndarray, shape (N+1, n), optional
         The trajectory (the whole ongoing one, or the last episode's).
     controls : ndarray, shape (N, m), optional
+        The controls applied along ``states``.
     """
 
     thetas: NDArray[np.float64]
