@@ -144,6 +144,7 @@ class JumpToy:
         return r[:, 0] + (r[:, 1] - r[:, 0]) * _gen(seed).random((int(n), 4))
 
     def check_states(self, s: ArrayLike) -> tuple[NDArray[np.float64], bool]:
+        """States as a batch: s (4,) or (N, 4) -> ((N, 4) float array, whether s was 1-d)."""
         sb = np.asarray(s, dtype=float)
         if sb.ndim not in (1, 2) or sb.shape[-1] != 4:
             raise ValueError(f"s must have shape (4,) or (N, 4), got shape {sb.shape}")
