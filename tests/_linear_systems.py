@@ -1,7 +1,8 @@
 """Test doubles for the PGSD / REINFORCE / LQR tests: a linear system and set-point features.
 
 Both follow the interfaces of :class:`fepg.systems.DiscreteSystem` and the feature maps
-(:class:`fepg.gradients.ArmFeatures`) as far as the learners and controllers use them,
+(:class:`fepg.tasks.ArmFeatures`) as far as the learners and controllers use them
+(time first: ``step(t, s, u, xi)``, ``φ(t, s)``),
 with rows as paths, so their exact answers are known.
 """
 
@@ -38,7 +39,7 @@ class LinearSystem:
         self.n_noise = self.n_states
         self.noise, self.dt = noise, dt
 
-    def step(self, s, u, xi=None, t=0.0):
+    def step(self, t, s, u, xi=None):
         s = np.asarray(s, dtype=float)
         xi = np.zeros_like(s) if xi is None else np.asarray(xi).reshape(s.shape)
         out = (s if self.a is None else s @ self.a.T) + np.asarray(u) @ self.b.T
@@ -48,8 +49,8 @@ class LinearSystem:
 
     def rollout(self, s0, controls, xi=None, t0=0.0):
         states = [np.asarray(s0, dtype=float)]
-        for u in controls:
-            states.append(self.step(states[-1], u))
+        for k, u in enumerate(controls):
+            states.append(self.step(t0 + k * self.dt, states[-1], u))
         return np.array(states)
 
     def jacobians(self, states, controls, xi=None, t0=0.0):
@@ -59,7 +60,7 @@ class LinearSystem:
 
 
 class SetpointFeatures:
-    """``φ(s, t) = (s* − s, 1)`` for a constant target s*; s is (n,) or (K, n)."""
+    """``φ(t, s) = (s* − s, 1)`` for a constant target s*; s is (n,) or (K, n)."""
 
     def __init__(self, target):
         self.target = np.asarray(target, dtype=float)
@@ -67,10 +68,10 @@ class SetpointFeatures:
     def targets(self, t):
         return np.broadcast_to(self.target, np.shape(t) + self.target.shape).copy()
 
-    def __call__(self, s, t):
+    def __call__(self, t, s):
         s = np.asarray(s, dtype=float)
         return np.concatenate([self.target - s, np.ones(s.shape[:-1] + (1,))], axis=-1)
 
-    def state_jacobian(self):
-        """∂φ/∂s (n + 1, n): −I over a zero row."""
+    def state_jacobian(self, t=0.0, s=None):
+        """∂φ/∂s (n + 1, n): −I over a zero row (the same at every t and s)."""
         return np.vstack([-np.eye(self.target.size), np.zeros((1, self.target.size))])

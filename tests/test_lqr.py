@@ -9,14 +9,8 @@ import numpy as np
 import pytest
 from _linear_systems import LinearSystem
 
-from fepg.gradients import CAR_STATE_WEIGHTS
-from fepg.systems import (
-    IterativeLQR,
-    RCCar,
-    closed_loop_rollout,
-    iterative_lqr,
-    tracking_lqr,
-)
+from fepg.systems import IterativeLQR, closed_loop_rollout, iterative_lqr, tracking_lqr
+from fepg.tasks import CAR_STATE_WEIGHTS, car_tracking
 
 
 def quadratic_optimum(system, s0, targets, u_ref, q, r):
@@ -69,10 +63,11 @@ def test_ilqr_finds_a_feasible_nominal_for_the_car():
     the reference; noise free, iLQR lowers the cost from 144 (open loop on the feedforward)
     to 0.12 over the lap. Asserted: iLQR < 0.7 x TV-LQR, costs decrease monotonically,
     and the returned nominal reproduces its own cost."""
-    car = RCCar()
-    n_steps = round(car.track.period / car.dt)
-    ff = car.feedforward(car.dt * np.arange(n_steps))
-    zero = np.zeros((n_steps + 1, 6))
+    task = car_tracking()
+    car, n_steps = task.system, task.lap_steps
+    ff = task.feedforward(task.dt * np.arange(n_steps))
+    zero = task.targets(n_steps)  # the error state's reference: zero
+    np.testing.assert_array_equal(zero, np.zeros((n_steps + 1, 6)))
     r = np.full(2, 0.01)
     res = iterative_lqr(car, np.zeros(6), zero, ff, CAR_STATE_WEIGHTS, r, u_ref=ff)
     assert np.all(np.diff(res.costs) < 0)
@@ -86,8 +81,8 @@ def test_ilqr_finds_a_feasible_nominal_for_the_car():
         return np.sum(CAR_STATE_WEIGHTS * states[:-1] ** 2) / n_steps
 
     lqr = tracking_lqr(car, zero, ff, CAR_STATE_WEIGHTS, r)
-    ilqr_cost = tracking(closed_loop_rollout(car, res, np.zeros(6), n_steps, seed=0)[0])
-    ref_cost = tracking(closed_loop_rollout(car, lqr, np.zeros(6), n_steps, seed=0)[0])
+    ilqr_cost = tracking(closed_loop_rollout(car, res, np.zeros(6), n_steps, seed=0).states)
+    ref_cost = tracking(closed_loop_rollout(car, lqr, np.zeros(6), n_steps, seed=0).states)
     print(f"\ncar, one lap with noise: iLQR {ilqr_cost:.2e}, TV-LQR about the reference "
           f"{ref_cost:.2e} per step; iLQR costs {res.costs[[0, -1]]}")  # fmt: skip
     assert ilqr_cost < 0.7 * ref_cost

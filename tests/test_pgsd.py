@@ -11,39 +11,40 @@ learned θ, frozen, ≈ 7e-4 against PD's ≈ 33e-4 on a fresh lap; TV-LQR ≈ 3
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from _linear_systems import LinearSystem, SetpointFeatures
 from scipy.linalg import solve_discrete_are
 
 from fepg.gradients import (
-    ARM_SIGN_MATRIX,
-    ARM_STATE_WEIGHTS,
-    ArmFeatures,
+    LikelihoodRatio,
     ModelGradient,
     SignedDerivative,
-    apply_mask,
     check_sign_matrix,
     control_gradients,
     dominant_sign_matrix,
     policy_gradient,
-    rollout_policy,
-    run_episodic,
-    run_online,
-    run_reinforce,
-    run_reinforce_online,
     step_costs,
     validate_sign_matrix,
 )
+from fepg.sde.checks import boolean_mask
 from fepg.systems import (
-    LissajousPath,
-    TwoLinkArm,
+    Trajectory,
     closed_loop_rollout,
-    joint_reference,
     multi_step_jacobians,
     riccati_gains,
     tracking_lqr,
 )
+from fepg.tasks import (
+    ARM_SIGN_MATRIX,
+    ARM_STATE_WEIGHTS,
+    ArmFeatures,
+    TrackingTask,
+    arm_tracking,
+)
+from fepg.train import run_episodic, run_online, run_reinforce, run_reinforce_online
 
 S_ARM = ARM_SIGN_MATRIX
 Q_ARM = ARM_STATE_WEIGHTS
@@ -52,12 +53,33 @@ LAP = 500
 
 
 @pytest.fixture(scope="module")
-def arm_setup():
-    arm = TwoLinkArm()
-    ref = joint_reference(arm, LissajousPath(), arm.dt * np.arange(LAP + 1))
-    ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)
-    feat = ArmFeatures(q=ref.q[:LAP], qd=ref.qd[:LAP], qdd=ref.qdd[:LAP], dt=arm.dt)
-    return arm, ref, ff, feat, feat.pd_theta(ff[:LAP])
+def arm_task():
+    """The arm from PD plus the fitted feedforward (θ₀ = feat.pd_theta(ff of one lap))."""
+    task = arm_tracking("pd+ff")
+    assert task.lap_steps == LAP and task.horizon == 5
+    np.testing.assert_array_equal(task.sign, S_ARM)
+    np.testing.assert_array_equal(task.Q, np.diag(Q_ARM))
+    np.testing.assert_array_equal(task.R, np.diag(R_ARM))
+    return task
+
+
+@pytest.fixture(scope="module")
+def arm_pd_task():
+    """The arm from pure PD (no feedforward): θ₀ = feat.pd_theta()."""
+    task = arm_tracking()
+    np.testing.assert_array_equal(task.theta0, task.features.pd_theta())
+    return task
+
+
+def lap_reference(task):
+    """The reference states of one lap (LAP + 1, n) and the feedforward of its LAP steps."""
+    return task.targets(LAP), task.feedforward(task.dt * np.arange(LAP))
+
+
+def features_along(task, traj):
+    """φ(t_k, s_k) (N, d) of a rollout of N steps from t = 0."""
+    n_steps = traj.controls.shape[0]
+    return task.features(task.dt * np.arange(n_steps), traj.states[:-1])
 
 
 def brute_control_gradients(states, controls, targets, sens, Q, R, H):
@@ -127,7 +149,7 @@ def test_support_sign_counts_S_entries_even_when_another_control_dominates():
     assert v.support_sign_fraction == 0.5 and v.sign_fraction == 0.0
 
 
-def test_arm_sign_matrix_along_the_reference(arm_setup):
+def test_arm_sign_matrix_along_the_reference(arm_task):
     """ε and the dominant-sign fraction of S_ARM on the arm's exact Jacobians.
 
     Each joint's velocity row is dominated by its own torque for q̇2 (M⁻¹ row 2:
@@ -136,8 +158,8 @@ def test_arm_sign_matrix_along_the_reference(arm_setup):
     rows are a near tie: S_ARM gets them right about 58 % of the time. The
     majority-vote sign matrix is still S_ARM.
     """
-    arm, ref, ff, _, _ = arm_setup
-    a, b = arm.jacobians(ref.states[:-1], ff[:-1])
+    ref, ff = lap_reference(arm_task)
+    a, b = arm_task.system.jacobians(ref[:-1], ff)
     jac = multi_step_jacobians(a, b, 5)
     v = validate_sign_matrix(jac, S_ARM)
     vh = validate_sign_matrix(jac, S_ARM, per_horizon=True)
@@ -187,16 +209,16 @@ def test_control_gradients_match_the_formula(horizon):
     )
 
 
-def test_true_gradient_is_the_derivative_of_the_cost(arm_setup):
+def test_true_gradient_is_the_derivative_of_the_cost(arm_task):
     """With exact open-loop Jacobians and H >= T the formula is ∂(Σ_{t'>=1} C_{t'})/∂u_t."""
-    arm, ref, ff, _, _ = arm_setup
+    arm = arm_task.system
     n_steps = 8
     rng = np.random.default_rng(2)
-    s0 = ref.states[0]
-    u = ff[:n_steps] + rng.normal(0, 2, (n_steps, 2))
+    s0 = arm_task.s0
+    u = arm_task.feedforward(arm.dt * np.arange(n_steps)) + rng.normal(0, 2, (n_steps, 2))
     xi = rng.normal(size=(n_steps, 2))
     q, r = np.diag(Q_ARM), np.diag([1e-3, 2e-3])
-    targets = ref.states[: n_steps + 1]
+    targets = arm_task.targets(n_steps)
 
     def cost(controls):
         x = arm.rollout(s0, controls, xi)
@@ -245,8 +267,13 @@ def test_signed_and_true_gradients_agree_on_a_DS_system():
     q, r = np.diag([1.0, 2.0]), 0.01 * np.eye(2)
     h, n_steps, z = 4, 30, np.zeros(2)
     theta0 = np.zeros((3, 2))
-    states, controls, phis, _ = rollout_policy(system, feat, theta0, n_steps, seed=0, s0=z)
-    targets = feat.targets(system.dt * np.arange(n_steps + 1))
+    task = TrackingTask(
+        name="linear", system=system, features=feat, sign=sign, Q=q, R=r, horizon=h,
+        theta0=theta0, lap_steps=n_steps,
+    )  # fmt: skip
+    traj = task.rollout(theta0, n_steps, seed=0, s0=z)
+    states, controls, phis = traj.states, traj.controls, features_along(task, traj)
+    targets = task.targets(n_steps)
     jac = np.broadcast_to(0.2 * d[:, None] * sign, (n_steps, h, 2, 2))
     g_sd = SignedDerivative(sign, q, r, h)(states, controls, targets, phis).gradient
     g_true = ModelGradient(q, r, h)(states, controls, targets, phis, jac).gradient
@@ -254,37 +281,38 @@ def test_signed_and_true_gradients_agree_on_a_DS_system():
     np.testing.assert_allclose(g_true, g_dq.gradient, rtol=1e-12, atol=1e-14)
     cos = g_sd @ g_true / (np.linalg.norm(g_sd) * np.linalg.norm(g_true))
     assert cos > 0.5, cos
-    base_states, base_controls, _, _ = rollout_policy(system, feat, theta0, 200, seed=1, s0=z)
+    base_states, base_controls, _ = task.rollout(theta0, 200, seed=1, s0=z)
     base = step_costs(base_states[:-1], base_controls, targets[:1], q, r).mean()
     for est in (SignedDerivative(sign, q, r, h), ModelGradient(q, r, h, closed_loop=False)):
         rec = run_episodic(
-            system, feat, theta0, est, step_size=0.01, n_episodes=15, n_steps=n_steps, seed=1, s0=z
+            est, task, theta0, step_size=0.01, n_updates=15, episode_steps=n_steps, seed=1, s0=z
         )
         assert rec.costs[-1] < 0.3 * rec.costs[0], (type(est).__name__, rec.costs)
-        online = run_online(system, feat, theta0, est, step_size=0.03, n_steps=200, seed=1, s0=z)
+        online = run_online(est, task, theta0, step_size=0.03, n_steps=200, seed=1, s0=z)
         assert online.costs.mean() < 0.3 * base
         assert online.costs[-50:].mean() < 0.01 * base
 
 
 # == the arm: online PGSD vs PD vs TV-LQR =====================================================
-def test_online_pgsd_beats_pd_and_lqr_beats_both(arm_setup):
-    arm, ref, ff, feat, theta_pd = arm_setup
+def test_online_pgsd_beats_pd_and_lqr_beats_both(arm_task):
+    arm, theta_pd = arm_task.system, arm_task.theta0
     assert theta_pd.shape == (7, 2) and np.abs(theta_pd).max() < 10  # 14 parameters, O(1)
-    targets = ref.states[:-1]
+    ref, ff = lap_reference(arm_task)
+    targets = ref[:-1]
 
     def tracking(states, controls):
         return step_costs(states[:-1], controls, targets, Q_ARM, R_ARM).mean()
 
     seed, fresh = 1, 101
-    pd_online = tracking(*rollout_policy(arm, feat, theta_pd, LAP, seed=seed)[:2])
+    pd_online = tracking(*arm_task.rollout(theta_pd, LAP, seed=seed)[:2])
     est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
-    rec = run_online(arm, feat, theta_pd, est, step_size=0.2, n_steps=LAP, seed=seed)
+    rec = run_online(est, arm_task, theta_pd, step_size=0.2, n_steps=LAP, seed=seed)
     pgsd_online = rec.tracking.mean()
-    pd_fresh = tracking(*rollout_policy(arm, feat, theta_pd, LAP, seed=fresh)[:2])
-    pgsd_fresh = tracking(*rollout_policy(arm, feat, rec.theta, LAP, seed=fresh)[:2])
-    lqr = tracking_lqr(arm, ref.states, ff[:-1], Q_ARM, np.full(2, 1e-6))
-    lqr_fresh = tracking(*closed_loop_rollout(arm, lqr, ref.states[0], LAP, seed=fresh))
-    lqr_same = tracking(*closed_loop_rollout(arm, lqr, ref.states[0], LAP, seed=seed))
+    pd_fresh = tracking(*arm_task.rollout(theta_pd, LAP, seed=fresh)[:2])
+    pgsd_fresh = tracking(*arm_task.rollout(rec.theta, LAP, seed=fresh)[:2])
+    lqr = tracking_lqr(arm, ref, ff, Q_ARM, np.full(2, 1e-6))
+    lqr_fresh = tracking(*closed_loop_rollout(arm, lqr, ref[0], LAP, seed=fresh)[:2])
+    lqr_same = tracking(*closed_loop_rollout(arm, lqr, ref[0], LAP, seed=seed)[:2])
     print(
         f"\ntracking cost per step (x1e-4), one lap: online PD {pd_online * 1e4:.2f}, "
         f"online PGSD {pgsd_online * 1e4:.2f}, LQR {lqr_same * 1e4:.2f}; fresh noise: "
@@ -297,7 +325,7 @@ def test_online_pgsd_beats_pd_and_lqr_beats_both(arm_setup):
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_issue_targets_on_one_lap_from_pure_pd(arm_setup, seed):
+def test_issue_targets_on_one_lap_from_pure_pd(arm_pd_task, seed):
     """Issue 5's arm targets on a cheaper configuration: 1 lap (500 steps) instead of 4.
 
     From the paper's initial controller, pure PD (no feedforward), with the step sizes
@@ -310,86 +338,186 @@ def test_issue_targets_on_one_lap_from_pure_pd(arm_setup, seed):
     One run per method and seed, common noise: the margins are many times the
     seed-to-seed spread, so two seeds suffice.
     """
-    arm, ref, ff, feat, _ = arm_setup
-    th0 = feat.pd_theta()
-    targets = ref.states[:-1]
+    task = arm_pd_task
+    arm, th0 = task.system, task.theta0
+    ref, ff = lap_reference(task)
+    targets = ref[:-1]
 
     def cost(states, controls):
         return step_costs(states[:-1], controls, targets, Q_ARM, R_ARM)
 
-    pd = cost(*rollout_policy(arm, feat, th0, LAP, seed=seed)[:2])
+    pd = cost(*task.rollout(th0, LAP, seed=seed)[:2])
     pgsd = run_online(
-        arm, feat, th0, SignedDerivative(S_ARM, Q_ARM, R_ARM, 5), step_size=0.4, n_steps=LAP,
+        SignedDerivative(S_ARM, Q_ARM, R_ARM, 5), task, th0, step_size=0.4, n_steps=LAP,
         seed=seed,
     )  # fmt: skip
     true_pg = run_online(
-        arm, feat, th0, ModelGradient(Q_ARM, R_ARM, 5), step_size=400.0, n_steps=LAP, seed=seed
+        ModelGradient(Q_ARM, R_ARM, 5), task, th0, step_size=400.0, n_steps=LAP, seed=seed
     )
     resets = run_reinforce(
-        arm, feat, th0, Q=Q_ARM, R=R_ARM, step_size=0.16, sigma=0.2, n_updates=LAP // 50,
-        n_episodes=8, episode_steps=50, resets=True, seed=seed,
+        LikelihoodRatio(), task, th0, step_size=0.16, sigma=0.2, n_updates=LAP // 50,
+        n_rollouts=8, episode_steps=50, resets=True, seed=seed,
     )  # fmt: skip
     no_resets = run_reinforce_online(
-        arm, feat, th0, Q=Q_ARM, R=R_ARM, step_size=0.02, sigma=0.2, n_steps=LAP,
-        n_episodes=8, episode_steps=50, seed=seed,
+        LikelihoodRatio(), task, th0, step_size=0.02, sigma=0.2, n_steps=LAP, n_rollouts=8,
+        episode_steps=50, seed=seed,
     )  # fmt: skip
-    lqr = tracking_lqr(arm, ref.states, ff[:-1], Q_ARM, np.full(2, 1e-6))
-    lqr_cost = cost(*closed_loop_rollout(arm, lqr, ref.states[0], LAP, seed=seed))
+    lqr = tracking_lqr(arm, ref, ff, Q_ARM, np.full(2, 1e-6))
+    lqr_cost = cost(*closed_loop_rollout(arm, lqr, ref[0], LAP, seed=seed)[:2])
     fresh = 100 + seed
-    pd_fresh = cost(*rollout_policy(arm, feat, th0, LAP, seed=fresh)[:2]).mean()
-    frozen = cost(*rollout_policy(arm, feat, pgsd.theta, LAP, seed=fresh)[:2]).mean()
+    pd_fresh = cost(*task.rollout(th0, LAP, seed=fresh)[:2]).mean()
+    frozen = cost(*task.rollout(pgsd.theta, LAP, seed=fresh)[:2]).mean()
     final = pgsd.costs[250:].mean()
     assert 1 - pgsd.costs[:250].mean() / pd[:250].mean() >= 0.5
     assert 1 - final / pd[250:].mean() >= 0.9
     assert 1 - frozen / pd_fresh >= 0.85
     assert final <= 1.5 * true_pg.costs[250:].mean()
     assert final <= 10 * lqr_cost[250:].mean()
-    assert resets.costs[5:].mean() >= 1.5 * final  # the nominal rollout of steps 250-499
+    assert resets.costs.shape == (LAP,)  # with resets: per step of the nominal trajectory
+    assert resets.costs[250:].mean() >= 1.5 * final  # the nominal rollout of steps 250-499
     assert no_resets.costs[250:].mean() >= 10 * final
 
 
-def test_episodic_pgsd_on_the_arm(arm_setup):
+def test_episodic_pgsd_on_the_arm(arm_task):
     """8 episodes of one lap, one update each; the learned θ roughly halves PD's cost."""
-    arm, ref, _, feat, theta_pd = arm_setup
+    theta_pd = arm_task.theta0
     est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
-    rec = run_episodic(arm, feat, theta_pd, est, step_size=0.01, n_episodes=8, n_steps=LAP, seed=3)
+    rec = run_episodic(
+        est, arm_task, theta_pd, step_size=0.01, n_updates=8, episode_steps=LAP, seed=3
+    )
     assert rec.costs.shape == (8,) and rec.thetas.shape == (9, 7, 2)
 
     def fresh(theta):
-        states, controls, _, _ = rollout_policy(arm, feat, theta, LAP, seed=203)
-        return step_costs(states[:-1], controls, ref.states[:-1], Q_ARM, R_ARM).mean()
+        states, controls, _ = arm_task.rollout(theta, LAP, seed=203)
+        return step_costs(states[:-1], controls, arm_task.targets(LAP)[:-1], Q_ARM, R_ARM).mean()
 
     pd, learned = fresh(theta_pd), fresh(rec.theta)
     print(f"\nepisodic PGSD, fresh noise (x1e-4): PD {pd * 1e4:.2f}, learned θ {learned * 1e4:.2f}")
     assert learned < 0.7 * pd
 
 
-def test_online_true_gradient_on_the_arm(arm_setup):
-    arm, ref, _, feat, theta_pd = arm_setup
+def test_online_true_gradient_on_the_arm(arm_task):
+    theta_pd = arm_task.theta0
     n_steps = 250
+    pd_states, pd_controls, _ = arm_task.rollout(theta_pd, n_steps, seed=4)
     pd = step_costs(
-        *(lambda x: (x[0][:-1], x[1]))(rollout_policy(arm, feat, theta_pd, n_steps, seed=4)),
-        ref.states[:n_steps],
-        Q_ARM,
-        R_ARM,
+        pd_states[:-1], pd_controls, arm_task.targets(n_steps)[:-1], Q_ARM, R_ARM
     ).mean()
     est = ModelGradient(Q_ARM, R_ARM, 5)
-    rec = run_online(arm, feat, theta_pd, est, step_size=300.0, n_steps=n_steps, seed=4)
+    rec = run_online(est, arm_task, theta_pd, step_size=300.0, n_steps=n_steps, seed=4)
     assert rec.tracking.mean() < 0.8 * pd
 
 
-def test_masks_keep_entries_at_zero(arm_setup):
-    arm, _, _, feat, theta_pd = arm_setup
+def test_masks_keep_entries_at_zero(arm_task):
+    theta_pd = arm_task.theta0
     mask = np.ones((7, 2), bool)
     mask[[0, 1, 2, 3], [1, 0, 1, 0]] = False  # no cross-joint gains
     mask[6] = False  # no bias
+    task = dataclasses.replace(arm_task, mask=mask)
     est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
-    rec = run_online(arm, feat, theta_pd, est, step_size=0.2, n_steps=60, seed=0, mask=mask)
+    rec = run_online(est, task, theta_pd, step_size=0.2, n_steps=60, seed=0)
     assert np.all(rec.thetas[:, ~mask] == 0.0)
     assert np.any(rec.thetas[-1][mask] != rec.thetas[0][mask])
     g = policy_gradient(np.ones((3, 7)), np.ones((3, 2)), 5, mask)
     assert np.all(g[~mask] == 0.0) and np.all(g[mask] == 0.6)
-    assert np.all(apply_mask(np.ones((7, 2)), mask)[~mask] == 0.0)
+    masked = task.check_theta(np.ones((7, 2)))
+    assert np.all(masked[~mask] == 0.0) and np.all(masked[mask] == 1.0)
+    assert np.all(task.theta0[~mask] == 0.0)  # the task's start is masked too
+
+
+# == the task's policy and rollouts =============================================================
+def linear_task(**kwargs):
+    """A cheap 2-state task: s_{k+1} = s_k + B u_k + 0.1 ξ_k, φ = (s* − s, 1)."""
+    system = LinearSystem(np.array([[0.5, 0.1], [0.0, 0.4]]), noise=0.1)
+    options = dict(
+        name="linear", system=system, features=SetpointFeatures([1.0, -0.5]),
+        sign=np.eye(2), Q=np.ones(2), R=np.zeros(2), horizon=3,
+        theta0=np.vstack([np.eye(2), np.zeros((1, 2))]), lap_steps=20,
+    )  # fmt: skip
+    options.update(kwargs)
+    return TrackingTask(**options)
+
+
+def test_check_theta_masks_entries_and_checks_the_shape():
+    mask = np.array([[True, False], [False, True], [True, True]])
+    task = linear_task(mask=mask, theta0=np.full((3, 2), 2.0))
+    np.testing.assert_array_equal(task.theta0, np.where(mask, 2.0, 0.0))  # θ₀ masked
+    theta = np.arange(6.0).reshape(3, 2) + 1
+    got = task.check_theta(theta)
+    np.testing.assert_array_equal(got, np.where(mask, theta, 0.0))
+    assert got is not theta and np.all(theta != 0)  # a copy: the argument is untouched
+    unmasked = dataclasses.replace(task, mask=None)
+    np.testing.assert_array_equal(unmasked.check_theta(theta), theta)
+    # a masked entry of θ changes nothing the task does
+    traj = task.rollout(theta, 5, seed=0)
+    np.testing.assert_array_equal(traj.states, task.rollout(got, 5, seed=0).states)
+    with pytest.raises(ValueError, match=r"theta must have shape \(3, 2\), got shape \(2, 2\)"):
+        task.check_theta(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="theta"):
+        task.check_theta(np.full((3, 2), np.nan))
+    with pytest.raises(ValueError, match="boolean"):
+        linear_task(mask=np.ones((3, 2)))
+    with pytest.raises(ValueError, match=r"mask must have the shape of theta \(3, 2\)"):
+        boolean_mask(np.ones((2, 2), bool), (3, 2))
+    assert boolean_mask(None, (3, 2)) is None
+
+
+def test_rollout_draws_xi_then_exploration_and_matches_the_policy():
+    """Per step: ξ_k ~ N(0, I) (n_noise), then ε_k (m); u_k = θᵀ φ(t_k, s_k) + σ ε_k."""
+    task = linear_task()
+    theta, n_steps, sigma = task.theta0 + 0.1, 6, 0.3
+    traj = task.rollout(theta, n_steps, seed=4, exploration=sigma)
+    assert isinstance(traj, Trajectory) and traj._fields == ("states", "controls", "xi")
+    assert traj.states.shape == (7, 2) and traj.controls.shape == (6, 2) and traj.xi.shape == (6, 2)
+    rng = np.random.default_rng(4)
+    s = task.s0
+    np.testing.assert_array_equal(traj.states[0], s)
+    for k in range(n_steps):
+        xi, eps = rng.standard_normal(2), rng.standard_normal(2)
+        u = theta.T @ task.features(k * task.dt, s) + sigma * eps
+        s = task.system.step(k * task.dt, s, u, xi)
+        np.testing.assert_array_equal(traj.xi[k], xi)
+        np.testing.assert_allclose(traj.controls[k], u, rtol=1e-15, atol=1e-15)
+        np.testing.assert_allclose(traj.states[k + 1], s, rtol=1e-15, atol=1e-15)
+
+
+def test_batch_rollout_with_common_noise_equals_single_rollouts():
+    """s0 (K, n), common_noise: every path gets the one ξ_k of a single rollout of that seed
+    (nothing else is drawn: no exploration), so path i is the single rollout from s0[i]."""
+    task = linear_task()
+    rng = np.random.default_rng(5)
+    starts = rng.normal(size=(3, 2))
+    thetas = task.theta0 + 0.2 * rng.normal(size=(3, 3, 2))
+    batch = closed_loop_rollout(
+        task.system, task.policy(thetas), starts, 8, seed=9, t0=0.5, common_noise=True
+    )
+    assert batch.states.shape == (3, 9, 2) and batch.controls.shape == (3, 8, 2)
+    assert batch.xi.shape == (3, 8, 2)
+    for i in range(3):
+        single = closed_loop_rollout(
+            task.system, task.policy(thetas[i]), starts[i], 8, seed=9, t0=0.5
+        )
+        np.testing.assert_array_equal(batch.xi[i], single.xi)
+        np.testing.assert_allclose(batch.states[i], single.states, rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(batch.controls[i], single.controls, rtol=1e-14, atol=1e-14)
+        # the task's rollout is the same single path
+        via_task = task.rollout(thetas[i], 8, seed=9, s0=starts[i], t0=0.5)
+        np.testing.assert_array_equal(via_task.states, single.states)
+    # without common noise the K paths get K different ξ_k
+    own = closed_loop_rollout(task.system, task.policy(thetas), starts, 8, seed=9)
+    assert not np.allclose(own.xi[0], own.xi[1])
+
+
+def test_closed_loop_rollout_errors_name_the_step_and_the_policy():
+    system = LinearSystem(np.eye(1), a=[[1e100]], noise=0.0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        # s_k = 1e100^k: finite up to s_3 = 1e300, inf at s_4 (after step 3, t = 0.3)
+        with pytest.raises(FloatingPointError, match=r"NaN or inf at step 3 \(t = 0\.3\)"):
+            closed_loop_rollout(system, lambda t, s: np.zeros(1), np.ones(1), 10, seed=0)
+    with pytest.raises(ValueError, match=r"policy must return shape \(1,\), got shape \(2,\)"):
+        closed_loop_rollout(system, lambda t, s: np.zeros(2), np.ones(1), 3, seed=0)
+    with pytest.raises(ValueError, match=r"policy must return shape \(4, 1\)"):
+        closed_loop_rollout(system, lambda t, s: np.zeros(1), np.ones((4, 1)), 3, seed=0)
 
 
 # == TV-LQR ====================================================================================
@@ -449,25 +577,27 @@ def test_bad_gradient_inputs():
         policy_gradient(feats, np.zeros((5, 2)), 3, mask=np.ones((2, 2), bool))
 
 
-def test_bad_loop_and_lqr_inputs(arm_setup):
-    arm, ref, ff, feat, theta_pd = arm_setup
+def test_bad_loop_and_lqr_inputs(arm_task):
+    arm, feat, theta_pd = arm_task.system, arm_task.features, arm_task.theta0
+    ref = arm_task.targets(LAP)
+    ff = arm_task.feedforward(arm.dt * np.arange(LAP + 1))  # one row too many
     est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
-    with pytest.raises(ValueError, match=r"theta must have shape \(d, m\) = \(7, 2\)"):
-        run_online(arm, feat, theta_pd[:6], est, step_size=0.1, n_steps=10)
+    with pytest.raises(ValueError, match=r"theta0 must have shape \(7, 2\), got shape \(6, 2\)"):
+        run_online(est, arm_task, theta_pd[:6], step_size=0.1, n_steps=10)
     with pytest.raises(ValueError, match="s0 must have shape"):
-        run_online(arm, feat, theta_pd, est, step_size=0.1, n_steps=10, s0=np.zeros(3))
+        run_online(est, arm_task, theta_pd, step_size=0.1, n_steps=10, s0=np.zeros(3))
     with pytest.raises(TypeError, match="SignedDerivative or ModelGradient"):
-        run_online(arm, feat, theta_pd, object(), step_size=0.1, n_steps=10)
+        run_online(object(), arm_task, theta_pd, step_size=0.1, n_steps=10)
     with pytest.raises(ValueError, match="step_size"):
-        run_online(arm, feat, theta_pd, est, step_size=-1.0, n_steps=10)
+        run_online(est, arm_task, theta_pd, step_size=-1.0, n_steps=10)
     with pytest.raises(ValueError, match="s must have shape"):
-        feat(np.zeros(3), 0.0)
+        feat(0.0, np.zeros(3))
     with pytest.raises(ValueError, match="terms"):
-        ArmFeatures(q=ref.q, qd=ref.qd, qdd=ref.qdd, dt=arm.dt, terms=("tan",))
+        ArmFeatures(q=feat.q, qd=feat.qd, qdd=feat.qdd, dt=arm.dt, terms=("tan",))
     with pytest.raises(ValueError, match="feedforward must have shape"):
         feat.pd_theta(ff)
     with pytest.raises(ValueError, match="feedforward must have shape"):
-        tracking_lqr(arm, ref.states, ff, Q_ARM, np.ones(2))
+        tracking_lqr(arm, ref, ff, Q_ARM, np.ones(2))
     with pytest.raises(ValueError, match="positive definite"):
         riccati_gains(np.zeros((2, 4, 4)), np.zeros((2, 4, 2)), Q_ARM, np.zeros(2))
     with pytest.raises(ValueError, match="B must have shape"):

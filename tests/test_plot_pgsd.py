@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from _plotting import save
 
-from fepg.gradients import ARM_SIGN_MATRIX, validate_sign_matrix
+from fepg.gradients import validate_sign_matrix
 from fepg.plot import plot_learning_curves, plot_sign_validation
-from fepg.systems import LissajousPath, TwoLinkArm, joint_reference, multi_step_jacobians
+from fepg.systems import multi_step_jacobians
+from fepg.tasks import ARM_SIGN_MATRIX, arm_tracking
 
 S_ARM = ARM_SIGN_MATRIX
 
@@ -22,11 +23,10 @@ pytestmark = pytest.mark.usefixtures("no_show_and_close")  # see conftest.py
 @pytest.fixture(scope="module")
 def arm_jacobians():
     """Exact H = 5 Jacobians of the arm along 200 steps of its reference."""
-    arm = TwoLinkArm()
-    ref = joint_reference(arm, LissajousPath(), arm.dt * np.arange(201))
-    ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)
-    a, b = arm.jacobians(ref.states[:-1], ff[:-1])
-    return arm.dt * np.arange(200), multi_step_jacobians(a, b, 5)
+    task = arm_tracking()
+    t = task.dt * np.arange(200)
+    a, b = task.system.jacobians(task.targets(200)[:-1], task.feedforward(t))
+    return t, multi_step_jacobians(a, b, 5)
 
 
 def images(ax):

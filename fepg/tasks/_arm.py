@@ -40,7 +40,7 @@ ARM_TERMS: tuple[str, ...] = ("bias", "sin", "cos")
 class ArmFeatures:
     """Feature map of the two-link arm (PGSD paper §IV-A), scaled so θ entries are O(1).
 
-    ``φ(s, t) = (kp (q* − q), kd (q̇* − q̇), acc_scale q̈*, extra terms)`` with
+    ``φ(t, s) = (kp (q* − q), kd (q̇* − q̇), acc_scale q̈*, extra terms)`` with
     the reference at step ``k = round(t / dt) mod N`` (the reference covers one
     lap of N steps and repeats). The extra terms are chosen from ``"bias"``
     (``bias_scale``), ``"sin"``/``"cos"`` (``bias_scale · sin/cos(2π t / period)``).

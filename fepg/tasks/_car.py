@@ -1,6 +1,6 @@
 """The 16-parameter feature map of the PGSD RC-car experiment (paper §IV-B), PD start.
 
-The paper's policy is ``u = θᵀ φ(s, t)`` with φ containing "1) the full state
+The paper's policy is ``u = θᵀ φ(t, s)`` with φ containing "1) the full state
 (represented as the deviation terms), 2) the desired velocity relative to the car
 frame, 3) the deviations for a target state 0.5 seconds ahead and 4) a constant
 term", some entries of θ forced to zero "(so that, for instance, the throttle does
@@ -165,7 +165,7 @@ class CarFeatures:
     bias_scale: float = 0.3
 
     state_jacobian_varies: ClassVar[bool] = True
-    """∂φ/∂s depends on t: the loops call ``state_jacobian(states, times)``."""
+    """∂φ/∂s depends on t: the loops call ``state_jacobian(times, states)``."""
 
     def __post_init__(self) -> None:
         for name in ("step", "feedforward", "parameters", "dt"):
