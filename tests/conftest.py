@@ -8,7 +8,8 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 
-from fepg.sde import JumpDiffusion, PoissonJumps
+from fepg.sde import JumpDiffusion
+from fepg.sde.examples import merton_jump_diffusion
 
 
 @pytest.fixture
@@ -21,20 +22,9 @@ def ou_additive():
 
 @pytest.fixture
 def merton():
-    """GBM with log-normal multiplicative jumps (Merton)."""
-    jumps = PoissonJumps(
-        [1.5],
-        lambda t, x, y: x[:, :, None] * (y[:, None, :] - 1.0),
-        marks=lambda rng, size: rng.lognormal(-0.05, 0.2, size),
-    )
-    return JumpDiffusion(
-        lambda t, x: 0.1 * x,
-        lambda t, x: 0.3 * x,
-        jumps,
-        noise="diagonal",
-        diffusion_derivative=lambda t, x: np.full_like(x, 0.3),
-        name="merton",
-    )
+    """GBM with log-normal multiplicative jumps (Merton): a = 0.1, b = 0.3, λ = 1.5,
+    log Y ~ N(−0.05, 0.2²)."""
+    return merton_jump_diffusion(0.1, 0.3, 1.5, -0.05, 0.2)
 
 
 @pytest.fixture

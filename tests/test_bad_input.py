@@ -171,6 +171,7 @@ def test_policy_and_control_mismatches():
         ({"save_at": [0, 11]}, ValueError, r"within \[0, 10\]"),
         ({"on_nonfinite": "warn"}, ValueError, "on_nonfinite must be 'raise' or 'flag'"),
         ({"seed": "abc"}, TypeError, "seed must be None, an int"),
+        ({"seed": -1}, ValueError, "seed must be an int >= 0, got -1"),
         ({"accumulate": {"c": 3}}, TypeError, r"accumulate\['c'\] must be callable"),
     ],
 )

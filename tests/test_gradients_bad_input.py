@@ -17,7 +17,7 @@ from fepg.sde import JumpDiffusion, simulate
 K = 6
 GRID = np.linspace(0.0, 1.0, 5)
 ESTIMATORS = [
-    pytest.param(LikelihoodRatio("mean"), id="likelihood_ratio"),
+    pytest.param(LikelihoodRatio("leave_one_out"), id="likelihood_ratio"),
     pytest.param(FreeEnergy(1.0), id="free_energy"),
 ]
 
@@ -37,7 +37,7 @@ def good_batch():
 # -- ρ and the estimator settings -------------------------------------------------------------
 @pytest.mark.parametrize("rho", [0.0, -1.0, np.nan, np.inf, -np.inf, "1", None, [1.0]])
 def test_rho_must_be_finite_and_positive(rho):
-    match = r"rho must be a finite number > 0, got"
+    match = r"rho must be finite and > 0, got"
     with pytest.raises(ValueError, match=match):
         FreeEnergy(rho)
     cost, score, _ = good_batch()
@@ -50,7 +50,7 @@ def test_rho_must_be_finite_and_positive(rho):
     [
         (
             lambda: LikelihoodRatio("avg"),
-            r"baseline must be 'none', 'mean' or 'optimal', got 'avg'",
+            r"baseline must be one of \('leave_one_out', 'mean', 'optimal', 'none'\), got 'avg'",
         ),
         (lambda: LikelihoodRatio(None), r"baseline must be .*, got None"),
         (

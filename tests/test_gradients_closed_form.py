@@ -71,7 +71,7 @@ THETAS = (-1.0, 0.4, 1.2)
 RHOS_SEEKING = (0.2, 1.0, 4.0)
 # risk averse: 4 ρ q s_N² < 1 (s_N² ≈ 0.166) keeps the delta-method stderr reliable
 RHOS_AVERSE = (0.5, 1.0)
-BASELINES = ("none", "mean", "optimal")
+BASELINES = ("none", "leave_one_out", "optimal")
 
 
 def check_close(label, estimate, stderr, exact, n_se=N_SE):
@@ -262,7 +262,7 @@ def test_reported_stderr_matches_spread_over_batches():
     for name, estimator, key in (
         ("free energy ρ=1", FreeEnergy(1.0), "xi"),
         ("risk averse ρ=1", FreeEnergy(1.0, risk="averse"), "xi_plus"),
-        ("likelihood ratio", LikelihoodRatio("mean"), "cost"),
+        ("likelihood ratio", LikelihoodRatio("leave_one_out"), "cost"),
     ):
         ex = ou_exact(theta, n_steps, 1.0)
         out = [estimator(cost[i * k : (i + 1) * k], score[i * k : (i + 1) * k]) for i in range(400)]
@@ -391,7 +391,7 @@ def test_lq_gain_gradient_discrete(k):
         check_close(f"k={k} {baseline} dE[L]/dk", est.gradient, est.stderr, exact_grad)
     check_close(f"k={k} E[L]", est.value, est.value_stderr, exact_cost)
     # without the explicit term the estimate is wrong by E[Σ 2 r u x h] (many s.e.)
-    wrong = likelihood_ratio(cost, score, baseline="mean")
+    wrong = likelihood_ratio(cost, score, baseline="leave_one_out")
     assert abs(wrong.gradient[0] - exact_grad) > 10 * N_SE * wrong.stderr[0]
 
 
@@ -463,7 +463,11 @@ def _control_cost_contribution(n_steps, dt, r, theta=0.4, gamma=0.1, n_paths=200
     control_cost = np.full(n_paths, np.sum(0.5 * r * theta**2 * steps))  # ½ θRθ·Δt per step
     control_grad = np.full((n_paths, 1), np.sum(r * theta * steps))
     out = []
-    for estimator in (FreeEnergy(1.0), LikelihoodRatio("mean"), LikelihoodRatio("optimal")):
+    for estimator in (
+        FreeEnergy(1.0),
+        LikelihoodRatio("leave_one_out"),
+        LikelihoodRatio("optimal"),
+    ):
         with_cc = estimator(cost + control_cost, score, control_grad).gradient
         without = estimator(cost, score).gradient
         out.append(float(-gamma * dt * (with_cc - without)[0]))
@@ -488,7 +492,7 @@ def test_control_cost_term_is_order_dt_squared_at_fixed_n():
     np.testing.assert_allclose(
         fixed_t, (-gamma * r * theta * T * dts)[:, None].repeat(3, 1), rtol=1e-9
     )
-    for j, name in enumerate(("free energy", "LR mean", "LR optimal")):
+    for j, name in enumerate(("free energy", "LR leave one out", "LR optimal")):
         s_n, s_t = loglog_slope(dts, -fixed_n[:, j]), loglog_slope(dts, -fixed_t[:, j])
         print(f"{name}: control-cost term slope {s_n:.6f} at fixed N, {s_t:.6f} at fixed T")
         assert s_n == pytest.approx(2.0, abs=1e-6)
@@ -500,7 +504,11 @@ def test_control_cost_term_is_order_dt_squared_at_fixed_n():
 def test_theta_independent_cost_shift_leaves_estimate_unchanged():
     """A cost term that does not depend on θ (constant over rollouts) changes nothing."""
     cost, score = ou_batch(0.4, N_OU, 20_000, 12)
-    for estimator in (FreeEnergy(1.0), FreeEnergy(0.5, risk="averse"), LikelihoodRatio("mean")):
+    for estimator in (
+        FreeEnergy(1.0),
+        FreeEnergy(0.5, risk="averse"),
+        LikelihoodRatio("leave_one_out"),
+    ):
         base = estimator(cost, score).gradient
         shifted = estimator(cost + 3.7, score, np.zeros_like(score)).gradient
         np.testing.assert_allclose(shifted, base, rtol=1e-10, atol=1e-12)
@@ -512,21 +520,25 @@ def test_small_rho_limit_is_likelihood_ratio():
 
     Exact algebra for one batch: with w_i = (1 − ρ(L_i − L̄))/K + O(ρ²),
     −(1/ρ) Σ w_i (s_i − s̄) = (1/K) Σ (L_i − L̄)(s_i − s̄) + O(ρ), while
-    LikelihoodRatio("mean") (leave-one-out baseline) = (1/(K−1)) Σ (L_i − L̄)(s_i − s̄).
-    So the difference to LikelihoodRatio("mean") tends to −LR/K (an O(1/K) offset,
-    far inside the statistical error), and the difference to
+    LikelihoodRatio("leave_one_out") = (1/(K−1)) Σ (L_i − L̄)(s_i − s̄).
+    So the difference to LikelihoodRatio("leave_one_out") tends to −LR/K (an O(1/K)
+    offset, far inside the statistical error), and the difference to
     LikelihoodRatio("none") on the centred score tends to 0 linearly in ρ.
+    LikelihoodRatio("mean") (the batch mean L̄ as baseline, which depends on L_i) is
+    exactly (1/K) Σ (L_i − L̄) s_i: the centred-score estimate, (K − 1)/K times the
+    leave-one-out one (its O(1/K) bias).
     Also ξ → L̄ − (ρ/2) Var(L) with an O(ρ²) remainder.
     """
     k = 10_000
     cost, score = ou_batch(0.4, N_OU, k, 13)
-    lr_mean = LikelihoodRatio("mean")(cost, score)
+    lr_loo = LikelihoodRatio("leave_one_out")(cost, score)
+    lr_batch_mean = LikelihoodRatio("mean")(cost, score).gradient[0]
     lr_centred = LikelihoodRatio("none")(cost, score - score.mean(0)).gradient[0]
     rhos = np.array([1e-1, 1e-2, 1e-3, 1e-4])
     fe = [FreeEnergy(float(rho))(cost, score) for rho in rhos]
     d_signed = np.array([e.gradient[0] - lr_centred for e in fe])
     d_centred = np.abs(d_signed)
-    d_mean = np.array([e.gradient[0] - lr_mean.gradient[0] for e in fe])
+    d_loo = np.array([e.gradient[0] - lr_loo.gradient[0] for e in fe])
     d_value = np.array(
         [
             abs(e.value - (cost.mean() - rho / 2 * cost.var()))
@@ -534,13 +546,14 @@ def test_small_rho_limit_is_likelihood_ratio():
         ]
     )
     print(f"|FE − LR(centred score)|: {d_centred}, slope {loglog_slope(rhos, d_centred):.4f}")
-    print(f"FE − LR(mean): {d_mean}; −LR/K = {-lr_mean.gradient[0] / k:.3e}")
+    print(f"FE − LR(leave one out): {d_loo}; −LR/K = {-lr_loo.gradient[0] / k:.3e}")
     print(f"|ξ − (L̄ − ρ Var/2)|: {d_value}, slope {loglog_slope(rhos[:3], d_value[:3]):.4f}")
     assert loglog_slope(rhos, d_centred) == pytest.approx(1.0, abs=SLOPE_TOL)
-    assert d_centred[-1] < 1e-2 * lr_mean.stderr[0]
-    assert lr_centred == pytest.approx((k - 1) / k * lr_mean.gradient[0], rel=1e-10)
-    np.testing.assert_allclose(d_mean + lr_mean.gradient[0] / k, d_signed, rtol=1e-6)
-    assert abs(d_mean[-1]) < 1e-2 * lr_mean.stderr[0]
+    assert d_centred[-1] < 1e-2 * lr_loo.stderr[0]
+    assert lr_centred == pytest.approx((k - 1) / k * lr_loo.gradient[0], rel=1e-10)
+    assert lr_batch_mean == pytest.approx(lr_centred, rel=1e-10)
+    np.testing.assert_allclose(d_loo + lr_loo.gradient[0] / k, d_signed, rtol=1e-6)
+    assert abs(d_loo[-1]) < 1e-2 * lr_loo.stderr[0]
     # (ρ = 1e-4 is left out of the value slope: there rounding, ~1e-16/ρ, is comparable)
     assert loglog_slope(rhos[:3], d_value[:3]) == pytest.approx(2.0, abs=SLOPE_TOL)
     # and the limit is the true ∇E[L]

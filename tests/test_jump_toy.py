@@ -13,8 +13,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fepg.gradients import JumpRecord, jump_sign_update, learn_jump
-from fepg.systems import JUMP_FLIPPED, JUMP_SHORT, JUMP_SUCCESS, JumpToy, jump_success_rate
+from fepg.systems import JUMP_FLIPPED, JUMP_SHORT, JUMP_SUCCESS, JumpToy
+from fepg.tasks import JumpTask, jump_success_rate, jump_task
+from fepg.train import LearningResult, jump_sign_update, learn_jump
 
 
 @pytest.fixture(scope="module")
@@ -23,28 +24,43 @@ def toy():
 
 
 def test_learns_to_jump_from_unseen_states(toy):
-    train = toy.sample_states(100, seed=0)
-    test = toy.sample_states(2000, seed=999)
+    task = jump_task(n_train=100, n_test=2000, seed=0, toy=toy)
+    train, test = task.train_states, task.test_states
+    np.testing.assert_array_equal(train, toy.sample_states(100, seed=0))
+    np.testing.assert_array_equal(test, toy.sample_states(2000, seed=999))
     assert not np.isin(test, train).any()
-    theta0 = np.zeros(toy.n_features)
+    theta0 = task.theta0
+    np.testing.assert_array_equal(theta0, np.zeros(toy.n_features))
     base = jump_success_rate(toy, theta0, test, seed=2)
-    rec = learn_jump(toy, theta0, train, step_size=0.002, seed=100)
+    rec = learn_jump(task, theta0, step_size=0.002, seed=100)
     learned = jump_success_rate(toy, rec.theta, test, seed=2)
-    assert isinstance(rec, JumpRecord)
-    assert rec.thetas.shape == (101, 5) and rec.outcomes.shape == (100,)
+    assert task.success_rate(rec.theta, seed=2) == learned
+    assert isinstance(rec, LearningResult)
+    outcomes = rec.history["outcome"]
+    assert rec.thetas.shape == (101, 5) and outcomes.shape == (100,)
     assert base < 0.35
     assert learned > 0.6 and learned > base + 0.3
-    assert rec.n_failures < 60
+    assert int(rec.costs.sum()) < 60  # failures
+    np.testing.assert_array_equal(rec.costs, outcomes != JUMP_SUCCESS)
     # only failures moved θ
     moved = np.any(np.diff(rec.thetas, axis=0) != 0, axis=1)
-    np.testing.assert_array_equal(moved, rec.outcomes != JUMP_SUCCESS)
+    np.testing.assert_array_equal(moved, outcomes != JUMP_SUCCESS)
+    # the commanded u is θᵀφ(s) before each trial
+    np.testing.assert_allclose(
+        rec.controls, np.einsum("nd,nd->n", rec.thetas[:-1], toy.features(train)), rtol=1e-12
+    )
 
 
 def test_reproducible(toy):
-    train = toy.sample_states(30, seed=5)
-    a = learn_jump(toy, np.zeros(5), train, step_size=0.002, seed=1)
-    b = learn_jump(toy, np.zeros(5), train, step_size=0.002, seed=1)
+    task = jump_task(n_train=30, n_test=1, seed=5, toy=toy)
+    np.testing.assert_array_equal(task.train_states, toy.sample_states(30, seed=5))
+    a = learn_jump(task, np.zeros(5), step_size=0.002, seed=1)
+    b = learn_jump(task, np.zeros(5), step_size=0.002, seed=1)
     np.testing.assert_array_equal(a.thetas, b.thetas)
+    # states= overrides the task's training states
+    other = JumpTask(toy, np.zeros((1, 4)), np.zeros((1, 4)))
+    c = learn_jump(other, np.zeros(5), states=task.train_states, step_size=0.002, seed=1)
+    np.testing.assert_array_equal(c.thetas, a.thetas)
     np.testing.assert_array_equal(toy.sample_states(4, seed=3), toy.sample_states(4, seed=3))
 
 
@@ -91,8 +107,12 @@ def test_features(toy):
         (lambda t: t.features(np.full(4, np.nan)), "NaN"),
         (lambda t: t.peak_pitch(np.zeros((2, 4)), np.array([0.0, np.inf])), "u contains"),
         (lambda t: t.sample_states(0), "n must"),
-        (lambda t: learn_jump(t, np.zeros(4), np.zeros((3, 4)), step_size=0.1), "theta"),
-        (lambda t: learn_jump(t, np.zeros(5), np.zeros((3, 4)), step_size=-1.0), "step_size"),
+        (lambda t: learn_jump(zero_task(t), np.zeros(4), step_size=0.1), "theta"),
+        (lambda t: learn_jump(zero_task(t), np.zeros(5), step_size=-1.0), "step_size"),
+        (
+            lambda t: learn_jump(zero_task(t), np.zeros(5), states=np.zeros(3), step_size=0.1),
+            r"s must have shape \(4,\) or \(N, 4\)",
+        ),
         (lambda t: jump_success_rate(t, np.full(5, np.nan), np.zeros((3, 4))), "NaN"),
         (lambda t: jump_sign_update(np.zeros(5), np.zeros(4), 1, 0.1), "same shape"),
         (lambda t: jump_sign_update(np.zeros(5), np.zeros(5), 2, 0.1), "outcome"),
@@ -105,3 +125,13 @@ def test_features(toy):
 def test_bad_input(toy, call, match):
     with pytest.raises(ValueError, match=match):
         call(toy)
+
+
+def zero_task(toy):
+    """Three training (and test) states, all zero."""
+    return JumpTask(toy, np.zeros((3, 4)), np.zeros((3, 4)))
+
+
+def test_learn_jump_needs_a_jump_task(toy):
+    with pytest.raises(TypeError, match="task must be a JumpTask"):
+        learn_jump(toy, np.zeros(5), step_size=0.1)

@@ -50,20 +50,20 @@ def test_theta_transposed_is_rejected():
 @pytest.mark.parametrize("cls", [PointAttractor, LimitCycle])
 @pytest.mark.parametrize("tau", [0.0, -1.0, np.nan, np.inf])
 def test_non_positive_tau(cls, tau):
-    with pytest.raises(ValueError, match=r"tau must be a finite number > 0"):
+    with pytest.raises(ValueError, match=r"tau must be finite and > 0"):
         cls(3, tau=tau)
     prim = cls(3, tau=0.5)
-    with pytest.raises(ValueError, match=r"tau must be a finite number > 0"):
+    with pytest.raises(ValueError, match=r"tau must be finite and > 0"):
         prim.tau = tau
     assert prim.tau == 0.5
 
 
 @pytest.mark.parametrize("r", [0.0, -0.5, np.nan, np.inf])
 def test_non_positive_amplitude(r):
-    with pytest.raises(ValueError, match=r"amplitude must be a finite number > 0"):
+    with pytest.raises(ValueError, match=r"amplitude must be finite and > 0"):
         LimitCycle(3, amplitude=r)
     lc = LimitCycle(3, amplitude=2.0)
-    with pytest.raises(ValueError, match=r"amplitude must be a finite number > 0"):
+    with pytest.raises(ValueError, match=r"amplitude must be finite and > 0"):
         lc.amplitude = r
     assert lc.amplitude == 2.0
 
@@ -85,12 +85,12 @@ def test_bad_n_dofs(cls, n_dofs):
 @pytest.mark.parametrize(
     ("cls", "kwargs", "match"),
     [
-        (PointAttractor, {"alpha": 0.0}, r"alpha must be a finite number > 0"),
-        (PointAttractor, {"alpha": -1.0}, r"alpha must be a finite number > 0"),
-        (PointAttractor, {"alpha_z": 0.0}, r"alpha_z must be a finite number > 0"),
-        (LimitCycle, {"alpha_z": -25.0}, r"alpha_z must be a finite number > 0"),
-        (PointAttractor, {"beta_z": -1.0}, r"beta_z must be a finite number > 0"),
-        (LimitCycle, {"mu": 0.0}, r"mu must be a finite number > 0"),
+        (PointAttractor, {"alpha": 0.0}, r"alpha must be finite and > 0"),
+        (PointAttractor, {"alpha": -1.0}, r"alpha must be finite and > 0"),
+        (PointAttractor, {"alpha_z": 0.0}, r"alpha_z must be finite and > 0"),
+        (LimitCycle, {"alpha_z": -25.0}, r"alpha_z must be finite and > 0"),
+        (PointAttractor, {"beta_z": -1.0}, r"beta_z must be finite and > 0"),
+        (LimitCycle, {"mu": 0.0}, r"mu must be finite and > 0"),
         (PointAttractor, {"overlap": 1.0}, r"overlap must lie in \(0, 1\)"),
         (LimitCycle, {"overlap": 0.0}, r"overlap must lie in \(0, 1\)"),
         (PointAttractor, {"scaling": "goals"}, r"scaling must be 'goal', 'none' or amplitudes"),
@@ -170,7 +170,7 @@ def test_exploration_covariance_not_psd(cov):
 
 @pytest.mark.parametrize("sigma", [-0.1, np.nan, np.inf])
 def test_exploration_std_not_positive(sigma):
-    with pytest.raises(ValueError, match=r"exploration must be a finite number > 0"):
+    with pytest.raises(ValueError, match=r"exploration must be finite and > 0"):
         PointAttractor(3, exploration=sigma)
 
 
@@ -213,7 +213,7 @@ def test_demo_velocity_of_the_wrong_length():
 
 @pytest.mark.parametrize("frequency", [0.0, -1.0, np.nan])
 def test_limit_cycle_fit_bad_frequency(frequency):
-    with pytest.raises(ValueError, match=r"frequency must be a finite number > 0"):
+    with pytest.raises(ValueError, match=r"frequency must be finite and > 0"):
         LimitCycle(5).fit(T, Y, frequency)
 
 

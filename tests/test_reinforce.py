@@ -12,33 +12,53 @@ the size of ĝ itself (≈ 0.25 with common noise): REINFORCE is noisy.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from _linear_systems import LinearSystem, SetpointFeatures
 
-from fepg.gradients import (
-    ARM_STATE_WEIGHTS,
-    ArmFeatures,
-    ReinforceRecord,
-    reinforce_estimate,
-    reinforce_gradient,
-    run_reinforce,
-    run_reinforce_online,
-)
-from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
+from fepg.gradients import LikelihoodRatio, parameter_noise_score
+from fepg.tasks import ControlCost, TrackingTask, arm_tracking
+from fepg.train import LearningResult, reinforce_gradient, run_reinforce, run_reinforce_online
 
-Q_ARM = ARM_STATE_WEIGHTS
-R_ARM = np.zeros(2)
 LAP = 500
+REINFORCE = LikelihoodRatio()  # leave-one-out baseline
 
 
 @pytest.fixture(scope="module")
-def arm_setup():
-    arm = TwoLinkArm()
-    ref = joint_reference(arm, LissajousPath(), arm.dt * np.arange(LAP + 1))
-    ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)
-    feat = ArmFeatures(q=ref.q[:LAP], qd=ref.qd[:LAP], qdd=ref.qdd[:LAP], dt=arm.dt)
-    return arm, feat, feat.pd_theta(ff[:LAP])
+def arm_task():
+    """The arm (Q = diag(1, 1, 0.01, 0.01), R = 0) from PD plus the fitted feedforward."""
+    task = arm_tracking("pd+ff")
+    assert task.lap_steps == LAP
+    return task
+
+
+def linear_task(b, target, *, q=1.0, r=0.0, theta0=None, lap_steps=10, **system):
+    """A TrackingTask on the linear toy: ``s' = A s + B u + noise ξ``, ``φ(t, s) = (s* − s, 1)``.
+
+    q, r: diagonals of Q and R (scalars are repeated), or matrices.
+    """
+    sys_, feat = LinearSystem(b, **system), SetpointFeatures(target)
+    n, m = sys_.n_states, sys_.n_controls
+    sign = np.zeros((n, m))
+    sign[np.arange(n), np.arange(n) % m] = 1.0  # (one ±1 per row; unused by REINFORCE)
+    return TrackingTask(
+        name="linear",
+        system=sys_,
+        features=feat,
+        sign=sign,
+        Q=np.full(n, q) if np.ndim(q) == 0 else q,
+        R=np.full(m, r) if np.ndim(r) == 0 else r,
+        horizon=1,
+        theta0=np.zeros((n + 1, m)) if theta0 is None else theta0,
+        lap_steps=lap_steps,
+    )
+
+
+def parameter_noise_estimate(costs, noise, sigma, baseline="leave_one_out"):
+    """REINFORCE from K parameter-noise episodes: J_i (K,), ε_i (K, ...), σ."""
+    return LikelihoodRatio(baseline)(costs, parameter_noise_score(noise, sigma))
 
 
 def test_estimate_unbiased_on_quadratic():
@@ -52,26 +72,32 @@ def test_estimate_unbiased_on_quadratic():
     eps = rng.standard_normal((reps, k, 3))
     dth = theta + sigma * eps - c
     j = np.einsum("rki,ij,rkj->rk", dth, a, dth) + 0.1 * rng.standard_normal((reps, k))
-    grads = np.array([reinforce_estimate(j[r], eps[r], sigma).gradient for r in range(reps)])
+    grads = np.array([parameter_noise_estimate(j[r], eps[r], sigma).gradient for r in range(reps)])
     exact = 2 * a @ (theta - c)
     se = grads.std(axis=0, ddof=1) / np.sqrt(reps)
     assert np.all(np.abs(grads.mean(axis=0) - exact) < 4 * se)
     # the plain mean baseline is biased by (K − 1)/K, detectably here
     biased = np.array(
-        [reinforce_estimate(j[r], eps[r], sigma, baseline="mean").gradient for r in range(reps)]
+        [
+            parameter_noise_estimate(j[r], eps[r], sigma, baseline="mean").gradient
+            for r in range(reps)
+        ]
     )
     np.testing.assert_allclose(biased.mean(axis=0), exact * (k - 1) / k, atol=4 * se.max())
+    # batch by batch, exactly (K − 1)/K times the leave-one-out estimate
+    np.testing.assert_allclose(biased, grads * (k - 1) / k, rtol=1e-12, atol=1e-12)
 
 
 def test_rollout_estimate_unbiased_one_step_linear():
     # One step of s' = s + B u + c ξ, u = θᵀ(s* − s, 1), J = e'ᵀ Q e' + uᵀ R u: quadratic in θ,
     # ∇J = φ ∂J/∂uᵀ with ∂J/∂u = −2 Bᵀ Q (s* − s − B u) + 2 R u.
     b = np.array([[1.0, 0.2], [0.0, 0.5]])
-    sys_, feat = LinearSystem(b), SetpointFeatures([1.0, -0.5])
+    q, r = np.array([1.0, 2.0]), np.array([0.1, 0.2])
+    task = linear_task(b, [1.0, -0.5], q=q, r=r)
+    feat = task.features
     s0 = np.array([0.2, 0.3])
     theta = np.array([[0.4, 0.0], [0.1, 0.3], [0.05, -0.1]])
-    q, r = np.array([1.0, 2.0]), np.array([0.1, 0.2])
-    phi = feat(s0, 0.0)
+    phi = feat(0.0, s0)
     u = theta.T @ phi
     du = -2 * b.T @ (q * (feat.target - s0 - b @ u)) + 2 * r * u
     exact = np.outer(phi, du).ravel()
@@ -79,7 +105,7 @@ def test_rollout_estimate_unbiased_one_step_linear():
     grads = np.array(
         [
             reinforce_gradient(
-                sys_, feat, theta, Q=q, R=r, sigma=0.1, n_episodes=8, n_steps=1, s0=s0, seed=rng
+                REINFORCE, task, theta, sigma=0.1, n_rollouts=8, episode_steps=1, s0=s0, seed=rng
             ).gradient
             for _ in range(1500)
         ]
@@ -88,69 +114,72 @@ def test_rollout_estimate_unbiased_one_step_linear():
     assert np.all(np.abs(grads.mean(axis=0) - exact) < 4 * se)
 
 
-def test_arm_short_run_lowers_cost(arm_setup):
+def test_arm_short_run_lowers_cost(arm_task):
     # Paired with α = 0 on the same noise (the draws do not depend on α). With common noise
     # across an update's rollouts, 6 updates of K = 8 one-lap episodes at α = 0.05 lower the
     # mean nominal lap cost of the last 2 updates: ratio to α = 0 of 0.70–0.91 over seeds
     # 0–7 (0.75 on seed 0); asserted < 0.95.
-    arm, feat, th0 = arm_setup
-    kw = dict(Q=Q_ARM, R=R_ARM, sigma=0.05, n_updates=6, n_episodes=8, seed=0, common_noise=True)
-    learn = run_reinforce(arm, feat, th0, step_size=0.05, **kw)
-    frozen = run_reinforce(arm, feat, th0, step_size=0.0, **kw)
-    assert isinstance(learn, ReinforceRecord)
-    assert learn.costs.shape == (6,) and learn.episode_costs.shape == (6, 8)
+    th0 = arm_task.theta0
+    kw = dict(sigma=0.05, n_updates=6, n_rollouts=8, seed=0, common_noise=True)
+    learn = run_reinforce(REINFORCE, arm_task, th0, step_size=0.05, **kw)
+    frozen = run_reinforce(REINFORCE, arm_task, th0, step_size=0.0, **kw)
+    assert isinstance(learn, LearningResult)
+    assert learn.costs.shape == (6,) and learn.history["episode_costs"].shape == (6, 8)
     assert learn.thetas.shape == (7, 7, 2) and learn.states.shape == (LAP + 1, 4)
     assert np.all(np.isfinite(learn.thetas))
     np.testing.assert_array_equal(frozen.thetas[-1], th0)
-    np.testing.assert_array_equal(learn.start_times, 0.0)
+    np.testing.assert_array_equal(learn.history["start_time"], 0.0)
     assert learn.costs[-2:].mean() < 0.95 * frozen.costs[-2:].mean()
 
 
-def test_arm_independent_noise_does_not_diverge(arm_setup):
+def test_arm_independent_noise_does_not_diverge(arm_task):
     # Independent system noise per rollout (as on a robot) at α = 0.02: the ratio to α = 0
     # is 0.82–1.12 over seeds 0–7 (REINFORCE is noisy); asserted: finite and < 1.5.
-    arm, feat, th0 = arm_setup
-    kw = dict(Q=Q_ARM, R=R_ARM, sigma=0.05, n_updates=6, n_episodes=8, seed=1)
-    learn = run_reinforce(arm, feat, th0, step_size=0.02, **kw)
-    frozen = run_reinforce(arm, feat, th0, step_size=0.0, **kw)
+    th0 = arm_task.theta0
+    kw = dict(sigma=0.05, n_updates=6, n_rollouts=8, seed=1)
+    learn = run_reinforce(REINFORCE, arm_task, th0, step_size=0.02, **kw)
+    frozen = run_reinforce(REINFORCE, arm_task, th0, step_size=0.0, **kw)
     assert np.all(np.isfinite(learn.costs))
     assert learn.costs[-2:].mean() < 1.5 * frozen.costs[-2:].mean()
 
 
-def test_arm_with_resets(arm_setup):
+def test_arm_with_resets(arm_task):
     # Episodes of 50 steps branching off the ongoing trajectory, 30 updates = 3 laps, common
     # noise, α = 0.1: last-10 cost ratio to α = 0 of 0.83–0.97 over seeds 0–7 (0.85 on seed 0).
-    arm, feat, th0 = arm_setup
+    th0 = arm_task.theta0
     kw = dict(
-        Q=Q_ARM, R=R_ARM, sigma=0.05, n_updates=30, n_episodes=6, episode_steps=50,
-        resets=True, seed=0, common_noise=True,
+        sigma=0.05, n_updates=30, n_rollouts=6, episode_steps=50, resets=True, seed=0,
+        common_noise=True,
     )  # fmt: skip
-    learn = run_reinforce(arm, feat, th0, step_size=0.1, **kw)
-    frozen = run_reinforce(arm, feat, th0, step_size=0.0, **kw)
-    np.testing.assert_allclose(learn.start_times, arm.dt * 50 * np.arange(30))
+    learn = run_reinforce(REINFORCE, arm_task, th0, step_size=0.1, **kw)
+    frozen = run_reinforce(REINFORCE, arm_task, th0, step_size=0.0, **kw)
+    np.testing.assert_allclose(learn.history["start_time"], arm_task.dt * 50 * np.arange(30))
+    # the whole ongoing nominal trajectory, its per-step costs, and their per-update means
+    assert learn.costs.shape == learn.tracking.shape == (30 * 50,)
+    assert learn.states.shape == (30 * 50 + 1, 4) and learn.controls.shape == (30 * 50, 2)
+    np.testing.assert_allclose(learn.history["cost"], learn.costs.reshape(30, 50).mean(1))
     assert np.all(np.isfinite(learn.costs))
-    assert learn.costs[-10:].mean() < frozen.costs[-10:].mean()
+    assert learn.history["cost"][-10:].mean() < frozen.history["cost"][-10:].mean()
 
 
-def test_reproducible(arm_setup):
-    arm, feat, th0 = arm_setup
-    kw = dict(Q=Q_ARM, R=R_ARM, step_size=0.05, sigma=0.05, n_updates=2, n_episodes=3)
-    a = run_reinforce(arm, feat, th0, episode_steps=40, seed=7, **kw)
-    b = run_reinforce(arm, feat, th0, episode_steps=40, seed=7, **kw)
-    c = run_reinforce(arm, feat, th0, episode_steps=40, seed=8, **kw)
+def test_reproducible(arm_task):
+    th0 = arm_task.theta0
+    kw = dict(step_size=0.05, sigma=0.05, n_updates=2, n_rollouts=3)
+    a = run_reinforce(REINFORCE, arm_task, th0, episode_steps=40, seed=7, **kw)
+    b = run_reinforce(REINFORCE, arm_task, th0, episode_steps=40, seed=7, **kw)
+    c = run_reinforce(REINFORCE, arm_task, th0, episode_steps=40, seed=8, **kw)
     np.testing.assert_array_equal(a.thetas, b.thetas)
-    np.testing.assert_array_equal(a.episode_costs, b.episode_costs)
+    np.testing.assert_array_equal(a.history["episode_costs"], b.history["episode_costs"])
     assert not np.array_equal(a.thetas, c.thetas)
 
 
 def test_common_noise_lowers_variance():
-    b = np.eye(2)
-    sys_, feat = LinearSystem(b, noise=0.5), SetpointFeatures([1.0, -0.5])
+    task = linear_task(np.eye(2), [1.0, -0.5], q=1.0, r=0.0, noise=0.5)
     theta = np.zeros((3, 2))
-    kw = dict(Q=np.ones(2), R=np.zeros(2), sigma=0.1, n_episodes=8, n_steps=3)
-    indep = [reinforce_gradient(sys_, feat, theta, seed=s, **kw).gradient for s in range(200)]
+    kw = dict(sigma=0.1, n_rollouts=8, episode_steps=3)
+    indep = [reinforce_gradient(REINFORCE, task, theta, seed=s, **kw).gradient for s in range(200)]
     common = [
-        reinforce_gradient(sys_, feat, theta, seed=s, common_noise=True, **kw).gradient
+        reinforce_gradient(REINFORCE, task, theta, seed=s, common_noise=True, **kw).gradient
         for s in range(200)
     ]
     assert np.var(common, axis=0).sum() < np.var(indep, axis=0).sum()
@@ -158,11 +187,11 @@ def test_common_noise_lowers_variance():
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_divergence_raises():
-    sys_, feat = LinearSystem(np.eye(1) * 1e200, noise=0.0), SetpointFeatures([1.0])
+    task = linear_task(np.eye(1) * 1e200, [1.0], q=1.0, r=0.0, noise=0.0)
     with pytest.raises(FloatingPointError):
         run_reinforce(
-            sys_, feat, np.ones((2, 1)), Q=[1.0], R=[0.0], step_size=0.1, sigma=0.1,
-            n_updates=2, n_episodes=2, episode_steps=5, seed=0,
+            REINFORCE, task, np.ones((2, 1)), step_size=0.1, sigma=0.1, n_updates=2,
+            n_rollouts=2, episode_steps=5, seed=0,
         )  # fmt: skip
 
 
@@ -172,7 +201,7 @@ def test_divergence_raises():
         ({"sigma": 0.0}, ValueError, "sigma"),
         ({"sigma": np.nan}, ValueError, "sigma"),
         ({"step_size": -1.0}, ValueError, "step_size"),
-        ({"n_episodes": 1}, ValueError, "n_episodes"),
+        ({"n_rollouts": 1}, ValueError, "n_rollouts"),
         ({"n_updates": 0}, ValueError, "n_updates"),
         ({"episode_steps": 2.5}, ValueError, "episode_steps"),
         ({"theta0": np.zeros((3, 1))}, ValueError, "theta"),
@@ -180,25 +209,50 @@ def test_divergence_raises():
         ({"s0": np.zeros(3)}, ValueError, "s0"),
         ({"Q": np.ones(3)}, ValueError, "Q"),
         ({"R": np.ones((3, 3))}, ValueError, "R"),
-        ({"episode_steps": None}, TypeError, "episode_steps"),
+        ({"estimator": object()}, TypeError, "estimator"),
     ],
 )
 def test_run_bad_input(kwargs, exc, match):
-    sys_, feat = LinearSystem(np.eye(2)), SetpointFeatures([1.0, 0.0])
     args = dict(
-        theta0=np.zeros((3, 2)), Q=np.ones(2), R=np.zeros(2), step_size=0.1, sigma=0.1,
-        n_updates=2, n_episodes=3, episode_steps=2,
+        estimator=REINFORCE, theta0=np.zeros((3, 2)), Q=np.ones(2), R=np.zeros(2),
+        step_size=0.1, sigma=0.1, n_updates=2, n_rollouts=3, episode_steps=2,
     )  # fmt: skip
     args.update(kwargs)
-    with pytest.raises(exc, match=match):
-        run_reinforce(sys_, feat, **args)
+    weights = {"q": args.pop("Q"), "r": args.pop("R")}
+    estimator = args.pop("estimator")
+    with pytest.raises(exc, match=match):  # Q and R are checked when the task is built
+        run_reinforce(estimator, linear_task(np.eye(2), [1.0, 0.0], **weights), **args)
+
+
+def test_episode_steps_default_to_one_lap():
+    # (a task always knows its lap: episode_steps=None is one lap, task.lap_steps)
+    task = linear_task(np.eye(2), [1.0, 0.0], lap_steps=7)
+    rec = run_reinforce(
+        REINFORCE, task, np.zeros((3, 2)), step_size=0.1, sigma=0.1, n_updates=2, n_rollouts=3,
+        seed=0,
+    )  # fmt: skip
+    assert rec.states.shape == (8, 2) and rec.controls.shape == (7, 2)
+
+
+def test_loops_refuse_a_control_cost():
+    cost = ControlCost(lower=[-1.0, -1.0], upper=[1.0, 1.0], max_change=0.5)
+    costly = replace(linear_task(np.eye(2), [1.0, 0.0]), control_cost=cost)
+    theta = np.zeros((3, 2))
+    kw = dict(step_size=0.1, sigma=0.1, n_rollouts=3, episode_steps=2, seed=0)
+    with pytest.raises(ValueError, match="control cost"):
+        run_reinforce(REINFORCE, costly, theta, n_updates=1, **kw)
+    with pytest.raises(ValueError, match="control cost"):
+        run_reinforce_online(REINFORCE, costly, theta, n_steps=6, **kw)
+    with pytest.raises(ValueError, match="control cost"):
+        reinforce_gradient(REINFORCE, costly, theta, sigma=0.1, n_rollouts=3, episode_steps=2)
 
 
 @pytest.mark.parametrize(
     ("costs", "noise", "sigma", "baseline", "match"),
     [
         (np.ones(1), np.ones((1, 2)), 0.1, "leave_one_out", "K >= 2"),
-        (np.ones(3), np.ones((2, 2)), 0.1, "leave_one_out", "noise"),
+        # the noise of the wrong number of episodes gives a score of the wrong shape
+        (np.ones(3), np.ones((2, 2)), 0.1, "leave_one_out", r"score must have shape \(3, P\)"),
         (np.ones(3), np.ones(3), 0.1, "leave_one_out", "noise"),
         (np.array([1.0, np.inf, 0.0]), np.ones((3, 2)), 0.1, "leave_one_out", "NaN"),
         (np.ones(3), np.ones((3, 2)), -0.1, "leave_one_out", "sigma"),
@@ -207,7 +261,7 @@ def test_run_bad_input(kwargs, exc, match):
 )
 def test_estimate_bad_input(costs, noise, sigma, baseline, match):
     with pytest.raises(ValueError, match=match):
-        reinforce_estimate(costs, noise, sigma, baseline=baseline)
+        parameter_noise_estimate(costs, noise, sigma, baseline=baseline)
 
 
 # == REINFORCE without resets, along one ongoing trajectory =================================
@@ -221,14 +275,16 @@ def manual_online(sys_, feat, theta, *, q, r, alpha, sigma, n_steps, k, steps, s
         th = theta + sigma * eps[-1]
         j = 0.0
         for _ in range(steps):
-            u = th.T @ feat(s, 0.0)
-            s = sys_.step(s[None], u[None], rng.standard_normal((1, s.size)))[0]
+            u = th.T @ feat(0.0, s)
+            s = sys_.step(0.0, s[None], u[None], rng.standard_normal((1, s.size)))[0]
             e_next = s - feat.target
             j += e_next @ (q * e_next) + u @ (r * u)
             states.append(s)
         costs.append(j)
         if (e + 1) % k == 0:
-            grad = reinforce_estimate(np.array(costs[-k:]), np.array(eps[-k:]), sigma).gradient
+            grad = parameter_noise_estimate(
+                np.array(costs[-k:]), np.array(eps[-k:]), sigma
+            ).gradient
             theta = theta - alpha * grad.reshape(theta.shape)
             thetas.append(theta)
     return np.array(states), np.array(thetas), np.array(costs).reshape(-1, k)
@@ -237,24 +293,25 @@ def manual_online(sys_, feat, theta, *, q, r, alpha, sigma, n_steps, k, steps, s
 def test_online_without_resets_is_consecutive_episodes():
     """Exact (round-off) agreement with a hand-written loop on a 2-d linear system: 3
     updates of K = 4 episodes of 5 steps, each episode starting where the last ended."""
-    sys_, feat = LinearSystem(np.array([[0.5, 0.1], [0.0, 0.4]])), SetpointFeatures([1.0, -0.5])
-    th0 = np.array([[0.4, 0.0], [0.1, 0.3], [0.05, -0.1]])
     q, r, s0 = np.array([1.0, 2.0]), np.array([0.1, 0.2]), np.array([0.2, 0.3])
+    task = linear_task(np.array([[0.5, 0.1], [0.0, 0.4]]), [1.0, -0.5], q=q, r=r)
+    sys_, feat = task.system, task.features
+    th0 = np.array([[0.4, 0.0], [0.1, 0.3], [0.05, -0.1]])
     rec = run_reinforce_online(
-        sys_, feat, th0, Q=q, R=r, step_size=0.05, sigma=0.1, n_steps=60, n_episodes=4,
+        REINFORCE, task, th0, step_size=0.05, sigma=0.1, n_steps=60, n_rollouts=4,
         episode_steps=5, seed=3, s0=s0,
     )  # fmt: skip
     states, thetas, costs = manual_online(
         sys_, feat, th0, q=q, r=r, alpha=0.05, sigma=0.1, n_steps=60, k=4, steps=5, seed=3, s0=s0
     )
-    assert isinstance(rec, ReinforceRecord)
+    assert isinstance(rec, LearningResult)
     assert (
         rec.costs.shape == (60,) and rec.states.shape == (61, 2) and rec.thetas.shape == (4, 3, 2)
     )
     np.testing.assert_allclose(rec.states, states, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(rec.thetas, thetas, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(rec.episode_costs, costs, rtol=1e-12)
-    np.testing.assert_allclose(rec.start_times, sys_.dt * 20 * np.arange(3))
+    np.testing.assert_allclose(rec.history["episode_costs"], costs, rtol=1e-12)
+    np.testing.assert_allclose(rec.history["start_time"], sys_.dt * 20 * np.arange(3))
     # per-step costs follow run_online's convention C_k = e_kᵀ Q e_k + u_kᵀ R u_k
     e = rec.states[:-1] - feat.target
     np.testing.assert_allclose(
@@ -262,27 +319,26 @@ def test_online_without_resets_is_consecutive_episodes():
     )
     # an incomplete last update is not applied: 62 steps still give 3 updates
     more = run_reinforce_online(
-        sys_, feat, th0, Q=q, R=r, step_size=0.05, sigma=0.1, n_steps=62, n_episodes=4,
+        REINFORCE, task, th0, step_size=0.05, sigma=0.1, n_steps=62, n_rollouts=4,
         episode_steps=5, seed=3, s0=s0,
     )  # fmt: skip
     assert more.thetas.shape == (4, 3, 2) and more.costs.shape == (62,)
     np.testing.assert_allclose(more.states[:61], rec.states, rtol=1e-12)
 
 
-def test_online_without_resets_on_the_arm(arm_setup):
+def test_online_without_resets_on_the_arm(arm_task):
     """From the pure PD controller, 2 updates of K = 8 episodes of 50 steps: finite, θ moves.
 
     No learning claim: paired with α = 0 on the same draws, the cost ratio of the last lap
     of 2000 steps at α = 0.005, σ = 0.05 is 0.78-1.02 over seeds 0-5 (REINFORCE without
     resets is that noisy); its comparison with PGSD is in tests/test_pgsd.py and the
     arm benchmark."""
-    arm, feat, _ = arm_setup
-    th0 = feat.pd_theta()
+    th0 = arm_task.features.pd_theta()  # arm_tracking("pd").theta0
     rec = run_reinforce_online(
-        arm, feat, th0, Q=Q_ARM, R=R_ARM, step_size=0.005, sigma=0.05, n_steps=800,
-        n_episodes=8, episode_steps=50, seed=0,
+        REINFORCE, arm_task, th0, step_size=0.005, sigma=0.05, n_steps=800, n_rollouts=8,
+        episode_steps=50, seed=0,
     )  # fmt: skip
-    assert rec.thetas.shape == (3, 7, 2) and rec.episode_costs.shape == (2, 8)
+    assert rec.thetas.shape == (3, 7, 2) and rec.history["episode_costs"].shape == (2, 8)
     assert np.all(np.isfinite(rec.costs)) and not np.array_equal(rec.thetas[-1], th0)
 
 
@@ -291,18 +347,18 @@ def test_online_without_resets_on_the_arm(arm_setup):
     [
         ({"sigma": 0.0}, "sigma"),
         ({"step_size": np.inf}, "step_size"),
-        ({"n_episodes": 1}, "n_episodes"),
+        ({"n_rollouts": 1}, "n_rollouts"),
         ({"n_steps": 0}, "n_steps"),
         ({"theta0": np.zeros((2, 2))}, "theta"),
         ({"s0": np.zeros(5)}, "s0"),
     ],
 )
 def test_online_without_resets_bad_input(kwargs, match):
-    sys_, feat = LinearSystem(np.eye(2)), SetpointFeatures([1.0, 0.0])
+    task = linear_task(np.eye(2), [1.0, 0.0], q=np.ones(2), r=np.zeros(2))
     args = dict(
-        theta0=np.zeros((3, 2)), Q=np.ones(2), R=np.zeros(2), step_size=0.1, sigma=0.1,
-        n_steps=10, n_episodes=3, episode_steps=2,
+        theta0=np.zeros((3, 2)), step_size=0.1, sigma=0.1, n_steps=10, n_rollouts=3,
+        episode_steps=2,
     )  # fmt: skip
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
-        run_reinforce_online(sys_, feat, **args)
+        run_reinforce_online(REINFORCE, task, **args)

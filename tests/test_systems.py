@@ -23,7 +23,9 @@ from fepg.systems import (
     FigureEightTrack,
     LissajousPath,
     RCCar,
+    Trajectory,
     TwoLinkArm,
+    closed_loop_rollout,
     joint_reference,
     multi_step_jacobians,
 )
@@ -118,7 +120,7 @@ def fd_jacobians(system, states, controls, xi, times, h=FD_STEP):
         args = [rep(states), rep(controls), rep(xi), rep(times)]
         plus, minus = [list(args), list(args)]
         plus[perturb], minus[perturb] = args[perturb] + eye, args[perturb] - eye
-        d = (system.step(*plus[:3], t=plus[3]) - system.step(*minus[:3], t=minus[3])) / (2 * h)
+        d = (system.step(plus[3], *plus[:3]) - system.step(minus[3], *minus[:3])) / (2 * h)
         return d.reshape(n_steps, width, n).transpose(0, 2, 1)
 
     return diff(n, 0), diff(p, 1)
@@ -214,11 +216,11 @@ def test_energy_conserved_without_friction_or_torque(integrator):
 def test_step_matches_numpy_twin(arm):
     rng = np.random.default_rng(3)
     s, u, xi = random_arm_states(rng, 64), rng.normal(0, 5, (64, 2)), rng.normal(size=(64, 2))
-    got = arm.step(s, u, xi)
+    got = arm.step(0.0, s, u, xi)
     want = np_arm_step(PARAMS, arm.dt, arm.integrator, s, u, xi)
     print(f"\n{arm.integrator}: step vs numpy twin {rel_err(got, want):.2e}")
     assert rel_err(got, want) < ROUND_OFF
-    np.testing.assert_allclose(arm.step(s[0], u[0], xi[:1]), got[0], rtol=0, atol=0)
+    np.testing.assert_allclose(arm.step(0.0, s[0], u[0], xi[:1]), got[0], rtol=0, atol=0)
     # the SDE: drift (q̇, q̈) and diffusion [0; M⁻¹ diag σ], shape (K, 4, 2)
     acc, mass = np_arm_accel(PARAMS, s, u)
     np.testing.assert_allclose(arm.drift(0.0, s, u), np.column_stack([s[:, 2:], acc]), rtol=1e-12)
@@ -240,7 +242,7 @@ def test_rollout_matches_simulate_and_numpy():
     k_n = 6 * 500
     x, u, w = paths.x[:, :-1].reshape(k_n, 4), paths.u.reshape(k_n, 2), xi.reshape(k_n, 2)
     want = paths.x[:, 1:].reshape(k_n, 4)
-    err_step = rel_err(arm.step(x, u, w), want)
+    err_step = rel_err(arm.step(0.0, x, u, w), want)
     err_np = rel_err(np_arm_step(PARAMS, arm.dt, "euler", x, u, w), want)
     # whole open-loop rollouts (mapaccum): round-off grows with the unstable open-loop
     # dynamics (gravity), so compare over 100 steps
@@ -438,7 +440,7 @@ def test_car_rollout_matches_simulate(car):
     got = car.rollout(paths.x[:, 0], paths.u, car.xi_from_dw(paths.dW), t0=grid[0])
     err = np.max(np.abs(got - paths.x))
     for k in range(0, 200, 50):  # step() agrees too
-        x_next = car.step(paths.x[:, k], paths.u[:, k], car.xi_from_dw(paths.dW[:, k]), t=grid[k])
+        x_next = car.step(grid[k], paths.x[:, k], paths.u[:, k], car.xi_from_dw(paths.dW[:, k]))
         np.testing.assert_allclose(x_next, paths.x[:, k + 1], rtol=0, atol=1e-13)
     print(f"\ncar: simulate vs rollout {err:.2e}; max |e| {np.abs(paths.x).max(axis=(0, 1))}")
     assert err < 1e-10
@@ -485,6 +487,58 @@ def test_car_multi_step_jacobians_match_finite_differences(car):
     assert err < FD_TOL
 
 
+# == closed-loop rollouts =================================================================
+def arm_policy(t, s):
+    """A PD law toward q = 0 plus a time-varying torque; s (n,) or (K, n)."""
+    return -5.0 * s[..., :2] - 1.0 * s[..., 2:] + np.sin(t)
+
+
+def test_closed_loop_rollout_is_the_plain_loop():
+    """Per step: ξ_k first, then the exploration ε_k, u_k = π(t_k, s_k) + σ ε_k."""
+    arm = TwoLinkArm(PARAMS, dt=0.01)
+    s0 = np.array([[0.1, 0.2, 0.0, 0.0], [-0.3, 0.4, 0.5, -0.2], [0.0, 1.0, 0.0, 0.0]])
+    traj = closed_loop_rollout(arm, arm_policy, s0, 20, seed=4, t0=0.3, exploration=0.1)
+    assert isinstance(traj, Trajectory)
+    states, controls, xi = traj
+    assert states.shape == (3, 21, 4) and controls.shape == (3, 20, 2) and xi.shape == (3, 20, 2)
+    rng = np.random.default_rng(4)
+    s = s0
+    for k in range(20):
+        t = 0.3 + k * arm.dt
+        w = rng.standard_normal((3, 2))
+        u = arm_policy(t, s) + 0.1 * rng.standard_normal((3, 2))
+        s = arm.step(t, s, u, w)
+        np.testing.assert_array_equal(xi[:, k], w)
+        np.testing.assert_array_equal(controls[:, k], u)
+        np.testing.assert_array_equal(states[:, k + 1], s)
+    # one path (s0 (n,)) is the batch of one
+    one = closed_loop_rollout(arm, arm_policy, s0[1], 20, seed=4, t0=0.3, exploration=0.1)
+    assert one.states.shape == (21, 4) and one.controls.shape == (20, 2)
+    batch = closed_loop_rollout(arm, arm_policy, s0[1:2], 20, seed=4, t0=0.3, exploration=0.1)
+    for got, want in zip(one, batch, strict=True):
+        np.testing.assert_allclose(got, want[0], rtol=1e-14, atol=1e-14)
+    # common noise: every path gets the same ξ_k
+    common = closed_loop_rollout(arm, arm_policy, s0, 5, seed=4, common_noise=True)
+    np.testing.assert_array_equal(common.xi, np.broadcast_to(common.xi[:1], (3, 5, 2)))
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_closed_loop_rollout_bad_input():
+    arm = TwoLinkArm(PARAMS, dt=0.01)
+    with pytest.raises(FloatingPointError, match="NaN or inf at step 0"):
+        closed_loop_rollout(arm, lambda t, s: np.full(2, 1e308), np.zeros(4), 5, seed=0)
+    with pytest.raises(ValueError, match=r"s0 must have shape \(4,\) or \(K, 4\)"):
+        closed_loop_rollout(arm, arm_policy, np.zeros(3), 5)
+    with pytest.raises(ValueError, match="s0 contains NaN or inf"):
+        closed_loop_rollout(arm, arm_policy, np.full(4, np.nan), 5)
+    with pytest.raises(ValueError, match=r"policy must return shape \(2,\), got shape \(3,\)"):
+        closed_loop_rollout(arm, lambda t, s: np.zeros(3), np.zeros(4), 5)
+    with pytest.raises(ValueError, match="n_steps must be an int >= 1"):
+        closed_loop_rollout(arm, arm_policy, np.zeros(4), 0)
+    with pytest.raises(ValueError, match="exploration must be finite and >= 0"):
+        closed_loop_rollout(arm, arm_policy, np.zeros(4), 5, exploration=-0.1)
+
+
 # == caching, pickling and bad input ======================================================
 def test_functions_are_cached_and_pickle():
     arm = TwoLinkArm()
@@ -492,7 +546,7 @@ def test_functions_are_cached_and_pickle():
     assert arm.sde() is arm.sde()
     f = pickle.loads(pickle.dumps(arm.step_function))
     s, u, xi = np.array([0.1, 0.2, 0.3, 0.4]), np.array([1.0, -1.0]), np.array([0.5, 0.1])
-    np.testing.assert_allclose(f(s, u, xi, np.zeros(0)).full().ravel(), arm.step(s, u, xi))
+    np.testing.assert_allclose(f(s, u, xi, np.zeros(0)).full().ravel(), arm.step(0.0, s, u, xi))
 
 
 def test_bad_input_gives_clear_errors(car):
@@ -505,11 +559,11 @@ def test_bad_input_gives_clear_errors(car):
     with pytest.raises(ValueError, match=r"xi must have shape \(5, 2\)"):
         arm.jacobians(s, u, np.zeros((5, 3)))
     with pytest.raises(ValueError, match=r"u must have shape \(5, 2\)"):
-        arm.step(s, np.zeros((4, 2)))
+        arm.step(0.0, s, np.zeros((4, 2)))
     with pytest.raises(ValueError, match=r"s must have shape \(4,\) or \(K, 4\)"):
-        arm.step(np.zeros((5, 6)), u)
+        arm.step(0.0, np.zeros((5, 6)), u)
     with pytest.raises(ValueError, match="NaN or inf"):
-        arm.step(np.full(4, np.nan), np.zeros(2))
+        arm.step(0.0, np.full(4, np.nan), np.zeros(2))
     with pytest.raises(ValueError, match=r"xi must have shape \(5, 2\) or \(K, 5, 2\)"):
         arm.rollout(np.zeros(4), u, np.zeros((4, 2)))
     with pytest.raises(ValueError, match=r"t must be a float or have shape \(5,\)"):

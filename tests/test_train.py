@@ -14,14 +14,19 @@ from scipy.stats import spearmanr
 
 from fepg.gradients import FreeEnergy, LikelihoodRatio
 from fepg.tasks import PrimitiveTask, rhythmic_task, via_point_task
-from fepg.train import HISTORY_FIELDS, FixedStep, LineSearch, TrainResult, train
+from fepg.train import FixedStep, LearningResult, LineSearch, train
 
 FE = FreeEnergy(rho=1.0, rho_scale="range")
 K = 10
 P_STAR, T_STAR = 0.2, 0.3
 VIA_BUDGET = 200  # rollouts for the via point (the line search solves it in ~14)
 RHYTHMIC_BUDGET = 500  # rollouts for the sinusoid (seeds 0-4: RMS 0.027-0.040 of 1)
-FIXED = FixedStep(100.0, decay=0.1, normalize=True)  # |θ*| ≈ 430 on the via point
+FIXED = FixedStep(step_size=100.0, decay=0.1, normalize=True)  # |θ*| ≈ 430 on the via point
+HISTORY_FIELDS = (
+    "update", "rollouts", "steps", "noiseless_cost", "metric", "objective", "grad_norm", "ess",
+    "step_size", "seconds",
+)  # fmt: skip
+"""What ``train`` records per update (``result.history``)."""
 
 
 def via_point_error(task, theta):
@@ -126,6 +131,16 @@ def test_same_seed_same_run_other_seed_other_run():
     assert not np.array_equal(a.theta, c.theta)
 
 
+def test_seed_sequence_gives_the_run_of_its_int():
+    task = via_point_task(n_rollouts=K)
+    a = train(FE, task, np.zeros(10), n_updates=3, seed=7)
+    b = train(FE, task, np.zeros(10), n_updates=3, seed=np.random.SeedSequence(7))
+    assert_array_equal(a.thetas, b.thetas)
+    for key in HISTORY_FIELDS:
+        if key != "seconds":
+            assert_array_equal(a.history[key], b.history[key], err_msg=key)
+
+
 def test_monitoring_changes_neither_learning_nor_the_count():
     task = via_point_task(n_rollouts=K)
     on = train(FE, task, np.zeros(10), n_updates=4, seed=2)
@@ -138,13 +153,22 @@ def test_monitoring_changes_neither_learning_nor_the_count():
 
 
 def test_history_has_every_field_once_per_update(via_run):
-    _, result = via_run
-    assert isinstance(result, TrainResult)
+    task, result = via_run
+    assert isinstance(result, LearningResult)
     n = result.history["update"].size
     assert set(result.history) == set(HISTORY_FIELDS)
     assert all(v.shape == (n,) for v in result.history.values())
     assert_array_equal(result.history["update"], np.arange(n))
+    assert result.n_updates == n
     assert result.rollouts == result.history["rollouts"][-1]
+    assert result.seconds == result.history["seconds"][-1]
+    # every rollout simulates the task's len(t) − 1 steps
+    assert_array_equal(result.history["steps"], result.history["rollouts"] * (task.t.size - 1))
+    # the learning curve is the noiseless cost; θ is kept before each update and after the last
+    assert_array_equal(result.costs, result.history["noiseless_cost"])
+    assert result.thetas.shape == (n + 1, task.n_params)
+    assert_array_equal(result.thetas[0], np.zeros(task.n_params))
+    assert_array_equal(result.thetas[-1], result.theta)
     assert np.all(np.diff(result.history["rollouts"]) >= K)
     assert np.all(np.diff(result.history["seconds"]) >= 0)
     assert np.all((result.history["ess"] >= 1) & (result.history["ess"] <= K + 1e-9))
@@ -172,6 +196,8 @@ def test_resumed_run_repeats_the_uninterrupted_one(tmp_path, step, interrupt):
     resumed = train(FE, via_point_task(), np.zeros(10), n_updates=6, checkpoint=path, **kwargs)
     whole = train(FE, via_point_task(), np.zeros(10), n_updates=6, **kwargs)
     assert_array_equal(resumed.theta, whole.theta)
+    assert_array_equal(resumed.thetas, whole.thetas)
+    assert set(resumed.history) == set(HISTORY_FIELDS)
     for key in HISTORY_FIELDS:
         if key != "seconds":
             assert_array_equal(resumed.history[key], whole.history[key], err_msg=key)
@@ -187,7 +213,7 @@ def test_checkpoint_is_plain_npz_without_pickles(tmp_path):
     result = train(FE, via_point_task(), np.zeros(10), n_updates=2, checkpoint=path, seed=1)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.npz"]  # no temporary left
     with np.load(path, allow_pickle=False) as data:
-        assert_array_equal(data["theta"], result.theta)
+        assert_array_equal(data["thetas"], result.thetas)
         for key in HISTORY_FIELDS:
             assert_array_equal(data[f"history/{key}"], result.history[key])
         meta = json.loads(str(data["meta"]))
@@ -202,7 +228,7 @@ def test_checkpoint_is_plain_npz_without_pickles(tmp_path):
         {"estimator": FreeEnergy(rho=2.0, rho_scale="range")},
         {"estimator": LikelihoodRatio()},
         {"step": FIXED},
-        {"step": LineSearch(initial=2.0)},
+        {"step": LineSearch(step_size=2.0)},
         {"task": via_point_task(n_rollouts=5)},
         {"task": rhythmic_task(), "theta0": np.zeros(20)},
     ],
@@ -298,7 +324,7 @@ def task_with_state_cost(state_cost):
 
 @pytest.mark.parametrize("theta0", [np.zeros(9), np.zeros(11), np.zeros((1, 10))])
 def test_theta_of_the_wrong_shape_is_refused(theta0):
-    with pytest.raises(ValueError, match=r"theta must have shape \(10,\)"):
+    with pytest.raises(ValueError, match=r"theta0 must have shape \(10,\)"):
         train(FE, via_point_task(), theta0, n_updates=1)
 
 
@@ -325,9 +351,42 @@ def test_invalid_counts_are_refused(kwargs):
         train(FE, via_point_task(), np.zeros(10), **kwargs)
 
 
+@pytest.mark.parametrize(
+    ("seed", "exc", "match"),
+    [(-1, ValueError, r"seed must be an int >= 0, got -1"), ("7", TypeError, "seed must be")],
+)
+def test_bad_seed_is_refused(seed, exc, match):
+    with pytest.raises(exc, match=match):
+        train(FE, via_point_task(), np.zeros(10), n_updates=1, seed=seed)
+
+
 def test_step_that_is_not_a_step_rule_is_refused():
     with pytest.raises(TypeError, match="step"):
         train(FE, via_point_task(), np.zeros(10), n_updates=1, step=0.1)
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: FixedStep(step_size=-1.0), r"step_size must be finite and >= 0"),
+        (lambda: FixedStep(step_size=np.nan), r"step_size must be finite and >= 0"),
+        (lambda: FixedStep(step_size=1.0, decay=-0.1), r"decay must be finite and >= 0"),
+        (lambda: LineSearch(step_size=0.0), r"step_size must be finite and > 0"),
+        (lambda: LineSearch(step_size=-1.0), r"step_size must be finite and > 0"),
+        (lambda: LineSearch(shrink=0.0), r"shrink must be"),
+        (lambda: LineSearch(shrink=1.0), r"shrink must be in \(0, 1\)"),
+        (lambda: LineSearch(shrink=1.5), r"shrink must be in \(0, 1\)"),
+        (lambda: LineSearch(max_tries=0), r"max_tries must be an int >= 1"),
+    ],
+)
+def test_step_rules_check_their_settings(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_step_rule_states():
+    assert FixedStep(step_size=0.0).init() == {"i": 0.0}  # a zero step is allowed
+    assert LineSearch(step_size=2.0).init() == {"step_size": 2.0}
 
 
 def test_state_cost_of_the_wrong_length_is_refused():

@@ -197,7 +197,7 @@ class FreeEnergy:
     def __post_init__(self) -> None:
         number = isinstance(self.rho, (int, float, np.floating, np.integer))
         if isinstance(self.rho, bool) or not number or not np.isfinite(self.rho) or self.rho <= 0:
-            raise ValueError(f"rho must be a finite number > 0, got {self.rho!r}")
+            raise ValueError(f"rho must be finite and > 0, got {self.rho!r}")
         if self.risk not in ("seeking", "averse"):
             raise ValueError(f"risk must be 'seeking' or 'averse', got {self.risk!r}")
         if self.rho_scale not in ("fixed", "range"):

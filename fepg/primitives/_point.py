@@ -7,6 +7,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fepg.sde.checks import positive
+
 from ._base import MovementPrimitive, demonstration
 from ._basis import gaussian_basis, gaussian_features
 
@@ -77,9 +79,7 @@ class PointAttractor(MovementPrimitive):
         overlap: float = 0.5,
         exploration: float | ArrayLike | None = None,
     ) -> None:
-        self.alpha = ALPHA_ONE_PERCENT if alpha is None else float(alpha)
-        if not np.isfinite(self.alpha) or self.alpha <= 0:
-            raise ValueError(f"alpha must be a finite number > 0, got {alpha!r}")
+        self.alpha = ALPHA_ONE_PERCENT if alpha is None else positive(alpha, "alpha")
         self.centres, self.widths = gaussian_basis(n_basis, self.alpha, overlap)
         self._neg_half_widths = -0.5 * self.widths
         self.overlap = overlap

@@ -140,6 +140,14 @@ class TrackingTask:
         times = t0 + self.dt * np.arange(count(n_steps, "n_steps") + 1)
         return np.asarray(self.features.targets(times), dtype=float)
 
+    def start_state(self, s0: ArrayLike | None = None) -> NDArray[np.float64]:
+        """A start state (n,), checked finite; :attr:`s0` when ``s0`` is None."""
+        n = self.system.n_states
+        s = self.s0 if s0 is None else finite_array(s0, "s0")
+        if s.shape != (n,):
+            raise ValueError(f"s0 must have shape ({n},), got shape {s.shape}")
+        return s
+
     def check_theta(self, theta: ArrayLike, name: str = "theta") -> NDArray[np.float64]:
         """θ as a float array of shape (d, m), finite, masked entries zero (a copy).
 
@@ -228,7 +236,7 @@ class TrackingTask:
         Trajectory
         """
         th = self.check_theta(theta)
-        start = self.s0 if s0 is None else s0
+        start = self.start_state(s0)
         return closed_loop_rollout(
             self.system, self.policy(th), start, n_steps, seed=seed, t0=t0, exploration=exploration
         )

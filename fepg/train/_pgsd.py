@@ -93,14 +93,6 @@ def _check(estimator, task, theta0, step_size):
     return task.check_theta(theta0, "theta0"), nonnegative(step_size, "step_size")
 
 
-def _start(task: TrackingTask, s0: ArrayLike | None) -> NDArray[np.float64]:
-    n = task.system.n_states
-    s = task.s0 if s0 is None else np.asarray(s0, dtype=float)
-    if s.shape != (n,):
-        raise ValueError(f"s0 must have shape ({n},), got shape {s.shape}")
-    return s
-
-
 def run_online(
     estimator: SignedDerivative | ModelGradient,
     task: TrackingTask,
@@ -176,7 +168,7 @@ def run_online(
 
     try:
         traj = closed_loop_rollout(
-            task.system, policy, _start(task, s0), n_steps, seed=seed,
+            task.system, policy, task.start_state(s0), n_steps, seed=seed,
             exploration=exploration, on_step=learn,
         )  # fmt: skip
     except FloatingPointError as exc:
@@ -228,7 +220,7 @@ def run_episodic(
     """
     theta, step_size = _check(estimator, task, theta0, step_size)
     n_updates, steps = count(n_updates, "n_updates"), count(episode_steps, "episode_steps")
-    s_init = _start(task, s0)
+    s_init = task.start_state(s0)
     rng = np.random.default_rng(seed)
     refs = task.targets(steps)
     thetas = [theta]

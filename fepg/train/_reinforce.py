@@ -145,7 +145,7 @@ def reinforce_gradient(
     """
     th, sig, k = _check(estimator, task, theta, sigma, n_rollouts)
     steps = count(episode_steps, "episode_steps")
-    s = task.s0 if s0 is None else np.asarray(s0, dtype=float)
+    s = task.start_state(s0)
     rng = np.random.default_rng(seed)
     eps = rng.standard_normal((k, *th.shape))
     try:
@@ -223,7 +223,7 @@ def run_reinforce(
     step_size = nonnegative(step_size, "step_size")
     n_updates = count(n_updates, "n_updates")
     steps = count(task.lap_steps if episode_steps is None else episode_steps, "episode_steps")
-    s = task.s0 if s0 is None else np.asarray(s0, dtype=float)
+    s = task.start_state(s0)
     rng = np.random.default_rng(seed)
     thetas = [theta]
     history = History("rollouts", "steps", "cost", "tracking", "grad_norm", "step_size")
@@ -332,7 +332,7 @@ def run_reinforce_online(
     rng = np.random.default_rng(seed)
     n, m = task.system.n_states, task.system.n_controls
     states, controls = np.empty((n_total + 1, n)), np.empty((n_total, m))
-    states[0] = task.s0 if s0 is None else np.asarray(s0, dtype=float)
+    states[0] = task.start_state(s0)
     thetas, starts, episode_costs = [theta], [], []
     history = History("rollouts", "steps", "grad_norm", "step_size")
     eps, costs_j = np.empty((k, *theta.shape)), np.empty(k)
