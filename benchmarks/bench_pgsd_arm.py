@@ -1,28 +1,31 @@
 """PGSD on the two-link arm (PGSD paper §IV-A, issue 5): online learning against baselines.
 
-Set-up: ``TwoLinkArm()`` (two 1 kg, 1 m rods in the vertical plane, torque noise
-σ = 0.5 N m √s, dt = 0.008 s); the end effector follows ``LissajousPath()`` (an
-ellipse, one lap = 500 steps = 4 s), converted to joint space by IK; features
-``ArmFeatures`` (14 parameters, θ of shape (7, 2)); cost per step
+Set-up: ``fepg.tasks.arm_tracking(start)``: ``TwoLinkArm()`` (two 1 kg, 1 m rods in the
+vertical plane, torque noise σ = 0.5 N m √s, dt = 0.008 s); the end effector follows
+``LissajousPath()`` (an ellipse, one lap = 500 steps = 4 s), converted to joint space by
+IK; features ``ArmFeatures`` (14 parameters, θ of shape (7, 2)); cost per step
 ``C = eᵀ Q e`` with Q = diag(1, 1, 0.01, 0.01), R = 0; S = each joint's angle and
 velocity rows to its own torque, + sign; H = 5.
 
-Methods, each online over 2000 steps (4 laps) from the PD controller θ_PD. The paper
-initialises every learner from "an initial PD controller": ``--start pd`` (default) is
-that, ``ArmFeatures.pd_theta()`` (kp = 40, kd = 8 per joint, no feedforward: gravity
-alone leaves it 0.3 rad off). ``--start pd+ff`` adds the least-squares fit of the
-inverse-dynamics feedforward (``pd_theta(ff)``): a much stronger start, whose cost is
-already within 10x of TV-LQR's, so it measures the last stretch of learning.
+Methods, each online over 2000 steps (4 laps) from the PD controller θ_PD = ``task.theta0``.
+The paper initialises every learner from "an initial PD controller": ``--start pd``
+(default) is that, ``arm_tracking("pd")`` (kp = 40, kd = 8 per joint, no feedforward:
+gravity alone leaves it 0.3 rad off). ``--start pd+ff`` (``arm_tracking("pd+ff")``) adds
+the least-squares fit of the inverse-dynamics feedforward: a much stronger start, whose
+cost is already within 10x of TV-LQR's, so it measures the last stretch of learning.
 
-- PGSD: ``run_online`` with ``SignedDerivative(S, Q, R, 5)``;
-- true-gradient PG: the same loop with ``ModelGradient(Q, R, 5)`` (exact closed-loop
-  CasADi Jacobians in place of S: the paper's, whose Jacobians are taken "assuming we are
-  following the policy θ"); "(open loop)": ``closed_loop=False``, the open-loop ∂s/∂u;
-- PD: θ_PD fixed;
-- TV-LQR: ``tracking_lqr`` about the 4-lap reference with the exact linearisation
-  (R_lqr = 1e-6 I): the model-based lower bound;
-- REINFORCE with resets to observed states (parameter noise, K = 8 episodes of 50 steps
-  per update, restarted from the ongoing nominal trajectory's current state);
+- PGSD: ``run_online`` with ``task.signed_derivative()`` (``SignedDerivative(S, Q, R, 5)``);
+- true-gradient PG: the same loop with ``task.model_gradient()`` (``ModelGradient(Q, R, 5)``:
+  exact closed-loop CasADi Jacobians in place of S: the paper's, whose Jacobians are taken
+  "assuming we are following the policy θ"); "(open loop)": ``closed_loop=False``, the
+  open-loop ∂s/∂u;
+- PD: θ_PD fixed (``task.rollout``);
+- TV-LQR: ``tracking_lqr`` about the 4-lap reference ``task.targets(n_steps)`` and
+  feedforward ``task.feedforward(times)`` with the exact linearisation (R_lqr = 1e-6 I):
+  the model-based lower bound;
+- REINFORCE with resets to observed states (``run_reinforce(..., resets=True)``: parameter
+  noise, K = 8 episodes of 50 steps per update, restarted from the ongoing nominal
+  trajectory's current state);
 - REINFORCE without resets (``run_reinforce_online``): the K = 8 episodes of 50 steps are
   consecutive pieces of the one ongoing trajectory, each with its own perturbed θ.
 
@@ -71,32 +74,12 @@ import numpy as np  # noqa: E402
 from _common import met, source_fingerprint, t_interval  # noqa: E402
 from scipy import stats  # noqa: E402
 
-from fepg.gradients import (  # noqa: E402
-    ARM_SIGN_MATRIX,
-    ARM_STATE_WEIGHTS,
-    ArmFeatures,
-    LearningRecord,
-    ModelGradient,
-    SignedDerivative,
-    rollout_policy,
-    run_online,
-    run_reinforce,
-    run_reinforce_online,
-    step_costs,
-    validate_sign_matrix,
-)
-from fepg.systems import (  # noqa: E402
-    LissajousPath,
-    TwoLinkArm,
-    closed_loop_rollout,
-    joint_reference,
-    multi_step_jacobians,
-    tracking_lqr,
-)
+from fepg.gradients import LikelihoodRatio, validate_sign_matrix  # noqa: E402
+from fepg.systems import closed_loop_rollout, multi_step_jacobians, tracking_lqr  # noqa: E402
+from fepg.tasks import ARM_SIGN_MATRIX, ARM_STARTS, arm_tracking  # noqa: E402
+from fepg.train import run_online, run_reinforce, run_reinforce_online  # noqa: E402
 
 S_ARM = ARM_SIGN_MATRIX
-Q_ARM = ARM_STATE_WEIGHTS
-R_ARM = np.zeros(2)
 R_LQR = np.full(2, 1e-6)
 H = 5
 LAP = 500
@@ -129,74 +112,70 @@ TARGETS = {
     "reinforce_no_resets": 10.0,
     "support_sign": 0.99,
 }
-STARTS = ("pd", "pd+ff")
 
 _SETUP: dict = {}
 
 
 # == set-up (built once per process) =========================================================
 def setup(start: str = "pd") -> dict:
-    """Arm, features, θ_PD, the multi-lap reference and feedforward (cached per process).
+    """The arm task ``arm_tracking(start)`` and the LQR controllers (cached per process).
 
-    ``start`` ("pd" or "pd+ff") picks θ_PD on the first call of a process; later calls
-    return the cache.
+    ``start`` ("pd" or "pd+ff") picks θ_PD = ``task.theta0`` on the first call of a
+    process; later calls return the cache.
     """
     if not _SETUP:
-        if start not in STARTS:
-            raise ValueError(f"start must be one of {STARTS}, got {start!r}")
-        arm = TwoLinkArm()
-        n_max = 4 * LAP + FRESH_LAPS * LAP + 1
-        ref = joint_reference(arm, LissajousPath(), arm.dt * np.arange(n_max))
-        ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)
-        feat = ArmFeatures(q=ref.q[:LAP], qd=ref.qd[:LAP], qdd=ref.qdd[:LAP], dt=arm.dt)
-        theta_pd = feat.pd_theta(ff[:LAP] if start == "pd+ff" else None)
-        _SETUP.update(arm=arm, ref=ref, ff=ff, feat=feat, theta_pd=theta_pd, start=start)
-        _SETUP["lqr"] = {}
+        task = arm_tracking(start)
+        if task.lap_steps != LAP or task.horizon != H:
+            raise RuntimeError(
+                f"arm_tracking has a lap of {task.lap_steps} steps and H = {task.horizon}; "
+                f"this benchmark reports on LAP = {LAP}, H = {H}"
+            )
+        _SETUP.update(task=task, start=start, lqr={})
     return _SETUP
 
 
 def estimator(method: str):
+    task = setup()["task"]
     if method == "PGSD":
-        return SignedDerivative(S_ARM, Q_ARM, R_ARM, H)
+        return task.signed_derivative()
     if method == "true-gradient PG":
-        return ModelGradient(Q_ARM, R_ARM, H)
+        return task.model_gradient()
     if method == "true-gradient PG (open loop)":
-        return ModelGradient(Q_ARM, R_ARM, H, closed_loop=False)
+        return task.model_gradient(closed_loop=False)
     raise ValueError(method)
 
 
 def policy_costs(theta, n_steps: int, seed: int) -> np.ndarray:
     """Per-step cost of the fixed policy θ over n_steps on noise stream `seed` (inf: diverged)."""
-    st = setup()
+    task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
-            states, controls, _, _ = rollout_policy(
-                st["arm"], st["feat"], theta, n_steps, seed=seed
-            )
-    except ValueError as exc:  # the frozen policy diverged (non-finite state)
+            traj = task.rollout(theta, n_steps, seed=seed)
+    except FloatingPointError:  # the frozen policy diverged (non-finite state)
+        return np.full(n_steps, np.inf)
+    except ValueError as exc:  # non-finite θ or controls
         if "NaN or inf" not in str(exc):
             raise
         return np.full(n_steps, np.inf)
-    return step_costs(states[:-1], controls, st["ref"].states[:n_steps], Q_ARM, R_ARM)
+    return task.step_costs(traj.states, traj.controls)
 
 
 @functools.cache
 def pd_costs(n_steps: int, seed: int) -> np.ndarray:
     """policy_costs of θ_PD, once per process (every tuning job of a seed compares with it)."""
-    out = policy_costs(setup()["theta_pd"], n_steps, seed)
+    out = policy_costs(setup()["task"].theta0, n_steps, seed)
     out.flags.writeable = False
     return out
 
 
 def lqr_costs(n_steps: int, seed: int) -> np.ndarray:
     st = setup()
+    task = st["task"]
     if n_steps not in st["lqr"]:
-        ref = st["ref"].states[: n_steps + 1]
-        st["lqr"][n_steps] = tracking_lqr(st["arm"], ref, st["ff"][:n_steps], Q_ARM, R_LQR)
-    states, controls = closed_loop_rollout(
-        st["arm"], st["lqr"][n_steps], st["ref"].states[0], n_steps, seed=seed
-    )
-    return step_costs(states[:-1], controls, st["ref"].states[:n_steps], Q_ARM, R_ARM)
+        ff = task.feedforward(task.dt * np.arange(n_steps))
+        st["lqr"][n_steps] = tracking_lqr(task.system, task.targets(n_steps), ff, task.Q, R_LQR)
+    traj = closed_loop_rollout(task.system, st["lqr"][n_steps], task.s0, n_steps, seed=seed)
+    return task.step_costs(traj.states, traj.controls)
 
 
 def learn(method: str, setting: tuple, n_steps: int, seed: int):
@@ -206,12 +185,12 @@ def learn(method: str, setting: tuple, n_steps: int, seed: int):
         return run_reinforce_resets(alpha, sigma, n_steps, seed)
     if method == "REINFORCE (no resets)":
         return run_reinforce_no_resets(alpha, sigma, n_steps, seed)
-    st = setup()
+    task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
             return run_online(
-                st["arm"], st["feat"], st["theta_pd"], estimator(method),
-                step_size=float(alpha), n_steps=n_steps, seed=seed,
+                estimator(method), task, task.theta0, step_size=float(alpha), n_steps=n_steps,
+                seed=seed,
             )  # fmt: skip
     except FloatingPointError:
         return None
@@ -227,41 +206,45 @@ def learn(method: str, setting: tuple, n_steps: int, seed: int):
 # "resets to observed states" variant); the nominal trajectory then advances L steps with
 # the updated θ. Its per-step cost is the nominal rollout's, so the time axis matches the
 # online learners (REINFORCE additionally uses K·L simulated steps per update).
-REINFORCE_EPISODES, REINFORCE_STEPS = 8, 50
+REINFORCE_ROLLOUTS, REINFORCE_STEPS = 8, 50
 
 
 def run_reinforce_resets(alpha: float, sigma: float, n_steps: int, seed: int):
-    """Per-step costs (n_steps,) and final θ, or None if it diverged."""
-    st = setup()
+    """The result, with per-step costs (n_steps,) and final θ, or None if it diverged."""
+    task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
             rec = run_reinforce(
-                st["arm"], st["feat"], st["theta_pd"], Q=Q_ARM, R=R_ARM, step_size=float(alpha),
-                sigma=sigma, n_updates=n_steps // REINFORCE_STEPS,
-                n_episodes=REINFORCE_EPISODES, episode_steps=REINFORCE_STEPS, resets=True,
-                seed=seed,
+                LikelihoodRatio(), task, task.theta0, step_size=float(alpha), sigma=sigma,
+                n_updates=n_steps // REINFORCE_STEPS, n_rollouts=REINFORCE_ROLLOUTS,
+                episode_steps=REINFORCE_STEPS, resets=True, seed=seed,
             )  # fmt: skip
-    except (FloatingPointError, ValueError):
+    except FloatingPointError:
         return None
-    costs = np.repeat(rec.costs, REINFORCE_STEPS)[:n_steps]
-    if not np.all(np.isfinite(costs)):
+    except ValueError as exc:  # non-finite controls or episode costs
+        if "NaN or inf" not in str(exc):
+            raise
         return None
-    return LearningRecord(costs, costs, rec.thetas, rec.states, rec.controls)
+    return rec if np.all(np.isfinite(rec.costs)) else None
 
 
 # REINFORCE without resets: the same K and L, but the episodes are consecutive pieces of
 # the one ongoing trajectory (no simulator, no restarts); its cost is that trajectory's.
 def run_reinforce_no_resets(alpha: float, sigma: float, n_steps: int, seed: int):
-    """The ongoing trajectory's record, or None if it diverged."""
-    st = setup()
+    """The ongoing trajectory's result, or None if it diverged."""
+    task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
             rec = run_reinforce_online(
-                st["arm"], st["feat"], st["theta_pd"], Q=Q_ARM, R=R_ARM, step_size=float(alpha),
-                sigma=sigma, n_steps=n_steps, n_episodes=REINFORCE_EPISODES,
-                episode_steps=REINFORCE_STEPS, seed=seed,
+                LikelihoodRatio(), task, task.theta0, step_size=float(alpha), sigma=sigma,
+                n_steps=n_steps, n_rollouts=REINFORCE_ROLLOUTS, episode_steps=REINFORCE_STEPS,
+                seed=seed,
             )  # fmt: skip
-    except (FloatingPointError, ValueError):
+    except FloatingPointError:
+        return None
+    except ValueError as exc:  # non-finite controls or episode costs
+        if "NaN or inf" not in str(exc):
+            raise
         return None
     return rec if np.all(np.isfinite(rec.costs)) else None
 
@@ -344,8 +327,7 @@ def pct(x: float, width: int) -> str:
 # == sign-matrix validation =================================================================
 def sign_validation(trajectories):
     """Theorem 1 along the PGSD runs' closed-loop trajectories (open-loop ∂s/∂u)."""
-    st = setup()
-    arm = st["arm"]
+    arm = setup()["task"].system
     jacs, q2s, conds = [], [], []
     for states, controls in trajectories:
         a, b = arm.jacobians(states[:-1], controls)
@@ -405,7 +387,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     parser.add_argument("--plot", metavar="DIR", help="write PNGs of the results to DIR")
     parser.add_argument(
-        "--start", choices=STARTS, default="pd",
+        "--start", choices=ARM_STARTS, default="pd",
         help="initial controller: pure PD (the paper's) or PD + fitted feedforward",
     )  # fmt: skip
     args = parser.parse_args()
@@ -625,7 +607,7 @@ def main() -> None:
         fig = plot_learning_curves(records, bin_size=LAP // 10).figure
         fig.savefig(os.path.join(args.plot, "pgsd_arm_learning_curves.png"), dpi=100)
         n0 = jac0.shape[0]
-        arm = setup()["arm"]
+        arm = setup(args.start)["task"].system
         fig = plot_sign_validation(
             validate_sign_matrix(jac0, S_ARM),
             jac0,

@@ -1,9 +1,9 @@
 """PGSD on the RC car (PGSD paper §IV-B, issue 5): online learning from a PD controller.
 
-Set-up: ``RCCar()`` (dynamic bicycle, linear tyres, 1.5 kg, dt = 0.02 s, additive
-acceleration noise σ = (0.05, 0.05, 0.2)) on ``FigureEightTrack()`` (lap 8.91 s ≈ 445
-steps, 2 m/s on the large loop, 1.5 m/s on the small one), in the error state
-e = (e_lon, e_lat, e_ψ, ė_lon, ė_lat, ė_ψ); features ``CarFeatures`` (12 features,
+Set-up: ``fepg.tasks.car_tracking()``: ``RCCar()`` (dynamic bicycle, linear tyres, 1.5 kg,
+dt = 0.02 s, additive acceleration noise σ = (0.05, 0.05, 0.2)) on ``FigureEightTrack()``
+(lap 8.91 s ≈ 445 steps, 2 m/s on the large loop, 1.5 m/s on the small one), in the error
+state e = (e_lon, e_lat, e_ψ, ė_lon, ė_lat, ė_ψ); features ``CarFeatures`` (12 features,
 θ of shape (12, 2) with the 16 free entries of ``CarFeatures.mask()``); costs per step
 ``C = eᵀ Q e + c(u)`` with Q = diag(1, 1, 0.1, 0, 0, 0) [per m², m², rad²] (the paper's
 longitudinal, lateral and angular deviation; the angle weighs less because the body
@@ -13,18 +13,19 @@ ranges, and changes above 0.05 throttle / 0.02 rad per step; weights 10), R = 0;
 S = ``CAR_SIGN_MATRIX`` (throttle → e_lon, ė_lon; steering → e_lat, e_ψ, ė_lat, ė_ψ;
 all +); H = 25.
 
-Methods, each online over 4 laps (1780 steps) from the PD controller θ_PD
+Methods, each online over 4 laps (1780 steps) from the PD controller θ_PD = ``task.theta0``
 (``CarFeatures.pd_theta``: kinematic feedforward + PD on the deviations):
 
-- PGSD: ``run_online`` with ``SignedDerivative(S, Q, R, 25)`` and the control cost;
-- true-gradient PG: the same loop with ``ModelGradient(Q, R, 25)`` (exact closed-loop
-  CasADi Jacobians, including ∂φ/∂s of the policy, in place of S);
-- PD: θ_PD fixed;
+- PGSD: ``run_online`` with ``task.signed_derivative()`` (``SignedDerivative(S, Q, R, 25)``)
+  and the task's mask and control cost;
+- true-gradient PG: the same loop with ``task.model_gradient()`` (``ModelGradient(Q, R, 25)``:
+  exact closed-loop CasADi Jacobians, including ∂φ/∂s of the policy, in place of S);
+- PD: θ_PD fixed (``task.rollout``);
 - TV-LQR (ref): ``tracking_lqr`` about the reference (e = 0, u = the kinematic
-  feedforward) with the exact linearisation, Q as above and R_lqr = 0.01 I. It is *not*
-  a lower bound here: that reference is not a trajectory of the car (cornering needs
-  tyre slip, which the kinematic feedforward ignores), so the LQR pulls towards an
-  infeasible point;
+  feedforward ``task.feedforward(times)``) with the exact linearisation, Q as above and
+  R_lqr = 0.01 I. It is *not* a lower bound here: that reference is not a trajectory of
+  the car (cornering needs tyre slip, which the kinematic feedforward ignores), so the
+  LQR pulls towards an infeasible point;
 - iLQR (``fepg.systems.iterative_lqr``): Gauss–Newton iterations of TV-LQR (exact
   A_k, B_k) about a feasible, noise-free nominal (s̄, ū) minimising the same
   eᵀQe + (u − u_ff)ᵀ R_lqr (u − u_ff), then ``u = ū_k − K_k (s − s̄_k)`` on the noisy
@@ -66,30 +67,18 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 from _common import met, source_fingerprint, t_interval  # noqa: E402
 
-from fepg.gradients import (  # noqa: E402
-    CAR_SIGN_MATRIX,
-    CAR_STATE_WEIGHTS,
-    CarFeatures,
-    ControlCost,
-    ModelGradient,
-    SignedDerivative,
-    dominant_sign_matrix,
-    rollout_policy,
-    run_online,
-    step_costs,
-    validate_sign_matrix,
-)
+from fepg.gradients import dominant_sign_matrix, validate_sign_matrix  # noqa: E402
 from fepg.systems import (  # noqa: E402
-    RCCar,
     closed_loop_rollout,
     iterative_lqr,
     multi_step_jacobians,
     tracking_lqr,
 )
+from fepg.tasks import CAR_SIGN_MATRIX, CAR_STATE_WEIGHTS, car_tracking  # noqa: E402
+from fepg.train import run_online  # noqa: E402
 
 S_CAR = CAR_SIGN_MATRIX
 Q_CAR = CAR_STATE_WEIGHTS
-R_CAR = np.zeros(2)
 R_LQR = np.full(2, 0.01)
 H = 25
 EVAL_SEEDS = tuple(range(10))
@@ -107,54 +96,47 @@ _SETUP: dict = {}
 
 
 def setup() -> dict:
-    """Car, features, θ_PD, mask and control cost (cached per process)."""
+    """The car task ``car_tracking()`` (with mask and control cost), LQRs (cached per process)."""
     if not _SETUP:
-        car = RCCar()
-        feat = CarFeatures(car)
-        lap = round(car.track.period / car.dt)
-        _SETUP.update(
-            car=car,
-            feat=feat,
-            theta_pd=feat.pd_theta(),
-            mask=CarFeatures.mask(),
-            cc=ControlCost.for_car(car.params),
-            lap=lap,
-            lqr={},
-        )
+        task = car_tracking()
+        if task.horizon != H:
+            raise RuntimeError(f"car_tracking has H = {task.horizon}; this benchmark uses H = {H}")
+        _SETUP.update(task=task, lap=task.lap_steps, lqr={})
     return _SETUP
 
 
 def estimator(method: str):
+    task = setup()["task"]
     if method == "PGSD":
-        return SignedDerivative(S_CAR, Q_CAR, R_CAR, H)
+        return task.signed_derivative()
     if method == "true-gradient PG":
-        return ModelGradient(Q_CAR, R_CAR, H)
+        return task.model_gradient()
     raise ValueError(method)
 
 
 def costs_of(states, controls):
     """(tracking, total) per-step costs (n_steps,) of a trajectory."""
-    st = setup()
-    zero = np.zeros_like(states[:-1])
-    tracking = step_costs(states[:-1], controls, zero, Q_CAR, R_CAR)
-    return tracking, tracking + st["cc"].values(controls)
+    task = setup()["task"]
+    return (
+        task.step_costs(states, controls, tracking=True),
+        task.step_costs(states, controls),
+    )
 
 
 def pd_run(n_steps: int, seed: int):
-    st = setup()
-    states, controls, _, _ = rollout_policy(
-        st["car"], st["feat"], st["theta_pd"], n_steps, seed=seed
-    )
-    return states, controls
+    task = setup()["task"]
+    traj = task.rollout(task.theta0, n_steps, seed=seed)
+    return traj.states, traj.controls
 
 
 def lqr_run(n_steps: int, seed: int):
     st = setup()
-    car = st["car"]
+    task = st["task"]
     if n_steps not in st["lqr"]:
-        ff = car.feedforward(car.dt * np.arange(n_steps))
-        st["lqr"][n_steps] = tracking_lqr(car, np.zeros((n_steps + 1, 6)), ff, Q_CAR, R_LQR)
-    return closed_loop_rollout(car, st["lqr"][n_steps], np.zeros(6), n_steps, seed=seed)
+        ff = task.feedforward(task.dt * np.arange(n_steps))
+        st["lqr"][n_steps] = tracking_lqr(task.system, task.targets(n_steps), ff, Q_CAR, R_LQR)
+    traj = closed_loop_rollout(task.system, st["lqr"][n_steps], task.s0, n_steps, seed=seed)
+    return traj.states, traj.controls
 
 
 def ilqr(n_steps: int):
@@ -163,29 +145,29 @@ def ilqr(n_steps: int):
     Minimises Σ_k s_kᵀ Q s_k + (u_k − u_ff,k)ᵀ R_lqr (u_k − u_ff,k) (+ s_Tᵀ Q s_T); the
     result is the TV-LQR about that feasible nominal.
     """
-    car = setup()["car"]
-    ff = car.feedforward(car.dt * np.arange(n_steps))
-    zero = np.zeros((n_steps + 1, 6))
-    return iterative_lqr(car, np.zeros(6), zero, ff, Q_CAR, R_LQR, u_ref=ff)
+    task = setup()["task"]
+    ff = task.feedforward(task.dt * np.arange(n_steps))
+    return iterative_lqr(task.system, task.s0, task.targets(n_steps), ff, Q_CAR, R_LQR, u_ref=ff)
 
 
 def ilqr_run(n_steps: int, seed: int):
     st = setup()
+    task = st["task"]
     key = ("ilqr", n_steps)
     if key not in st["lqr"]:
         st["lqr"][key] = ilqr(n_steps)
-    return closed_loop_rollout(st["car"], st["lqr"][key], np.zeros(6), n_steps, seed=seed)
+    traj = closed_loop_rollout(task.system, st["lqr"][key], task.s0, n_steps, seed=seed)
+    return traj.states, traj.controls
 
 
 def learn(method: str, alpha: float, n_steps: int, seed: int):
     """One online run; None if it diverged (non-finite state or controls)."""
-    st = setup()
+    task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
             return run_online(
-                st["car"], st["feat"], st["theta_pd"], estimator(method),
-                step_size=float(alpha), n_steps=n_steps, seed=seed, mask=st["mask"],
-                control_cost=st["cc"],
+                estimator(method), task, task.theta0, step_size=float(alpha), n_steps=n_steps,
+                seed=seed,
             )  # fmt: skip
     except FloatingPointError:
         return None
@@ -235,7 +217,7 @@ def eval_job(args):
 # == sign-matrix validation =================================================================
 def jacobian_stack(results, method: str, n_steps: int):
     """Open-loop ∂s_(t+h+1)/∂u_t (T, H, 6, 2) along the `method` runs' trajectories."""
-    car = setup()["car"]
+    car = setup()["task"].system
     jacs = []
     for r in results:
         if method not in r["traj"]:
@@ -278,7 +260,7 @@ def plot_trajectories(results, path: str, n_laps: int) -> None:
     import matplotlib.pyplot as plt
 
     st = setup()
-    car, lap = st["car"], st["lap"]
+    car, lap = st["task"].system, st["lap"]
     r = results[0]
     t_fine = np.linspace(0, car.track.period, 600)
     ref = car.parameters(t_fine)
@@ -310,7 +292,8 @@ def main() -> None:
     parser.add_argument("--plot", metavar="DIR", help="write PNGs of the results to DIR")
     args = parser.parse_args()
     st = setup()
-    lap = st["lap"]
+    task, lap = st["task"], st["lap"]
+    cc = task.control_cost
     n_laps = 2 if args.quick else 4
     n_steps = n_laps * lap
     seeds = EVAL_SEEDS[:3] if args.quick else EVAL_SEEDS
@@ -322,11 +305,11 @@ def main() -> None:
         f"Python {platform.python_version()}, numpy {np.__version__}, jobs {args.jobs}, "
         f"{'--quick' if args.quick else 'full'}: {len(seeds)} evaluation seeds {seeds}, "
         f"{n_steps} steps ({n_laps} laps of {lap}), H = {H}, Q = diag{tuple(Q_CAR.tolist())}, "
-        f"control cost {st['cc'].max_change.tolist()} max change/step, weights "
-        f"{st['cc'].range_weight.tolist()}/{st['cc'].change_weight.tolist()}"
+        f"control cost {cc.max_change.tolist()} max change/step, weights "
+        f"{cc.range_weight.tolist()}/{cc.change_weight.tolist()}"
     )
     print(f"fepg sources {source_fingerprint()}")
-    print(f"θ_PD (rows {st['feat'].names}):\n{np.array2string(st['theta_pd'].T, precision=3)}")
+    print(f"θ_PD (rows {task.features.names}):\n{np.array2string(task.theta0.T, precision=3)}")
 
     with ProcessPoolExecutor(max_workers=args.jobs, initializer=setup) as pool:
         jobs = [(m, a, s, n_steps) for m in LEARNERS for a in grids[m] for s in TUNE_SEEDS]
@@ -396,12 +379,12 @@ def main() -> None:
     print(f"  PGSD / true-gradient PG final-lap total cost: median {np.nanmedian(ratio):.3f}, "
           f"max {np.nanmax(ratio):.3f}")  # fmt: skip
     thetas = np.stack([r["theta"]["PGSD"] for r in results if "PGSD" in r["theta"]])
-    print(f"  PGSD final θ (median over seeds; rows {st['feat'].names}):\n"
+    print(f"  PGSD final θ (median over seeds; rows {task.features.names}):\n"
           f"{np.array2string(np.median(thetas, 0).T, precision=3)}")  # fmt: skip
     for m in LEARNERS:
         secs = np.median([r["seconds"][m] for r in results])
         print(f"  {m}: median wall time of one {n_steps}-step online run {secs:.2f} s")
-    masked_zero = bool(np.all(thetas[:, ~st["mask"]] == 0))
+    masked_zero = bool(np.all(thetas[:, ~task.mask] == 0))
     print(f"  masked θ entries exactly zero after learning: {masked_zero}")
 
     # -- target ----------------------------------------------------------------------------
@@ -436,13 +419,13 @@ def main() -> None:
 
         os.makedirs(args.plot, exist_ok=True)
         records = {m: np.stack([r["tracking"][m] for r in results]) for m in methods}
-        ax = plot_learning_curves(records, bin_size=lap // 5, dt=st["car"].dt)
+        ax = plot_learning_curves(records, bin_size=lap // 5, dt=task.dt)
         ax.set_ylabel("tracking cost eᵀQe per step")
         ax.figure.savefig(os.path.join(args.plot, "pgsd_car_learning_curves.png"), dpi=100)
         plot_trajectories(results, os.path.join(args.plot, "pgsd_car_trajectories.png"), n_laps)
         # D⁻¹J against S along the last lap of the first seed's PGSD run
         jac = jacobian_stack(results[:1], "PGSD", n_steps)[-lap:]
-        car = st["car"]
+        car = task.system
         fig = plot_sign_validation(
             validate_sign_matrix(jac, S_CAR), jac, S_CAR,
             t=car.dt * np.arange(n_steps - lap, n_steps),

@@ -15,8 +15,9 @@ update, θ₀ = 0, the causal score (truncated at t*).
     median ≤ 60 rollouts, and every seed below 1e-3 of the initial error after 1000.
     Compared: free energy with and without score centring, ρ scaled by the batch's
     cost range or fixed, the likelihood ratio, each with the default line search and
-    with FixedStep(100, decay=0.1, normalize=True) (γ in parameter units, |θ*| ≈ 430;
-    the best of γ ∈ {10, 30, 100, 300} × decay ∈ {0, 0.1} on seeds 0–4 in development).
+    with FixedStep(step_size=100, decay=0.1, normalize=True) (the step size in parameter
+    units, |θ*| ≈ 430; the best of step_size ∈ {10, 30, 100, 300} × decay ∈ {0, 0.1} on
+    seeds 0–4 in development).
 
 (ii) Wall time of 1000 rollouts of training (the default estimator and line search,
     monitor=False) through fepg.train against a plain numpy loop written here: the
@@ -55,7 +56,7 @@ K = 10
 TARGET_MEDIAN_ROLLOUTS = 60
 TARGET_RATIO = 1e-3
 TARGET_SLOWDOWN = 2.0
-FIXED = FixedStep(100.0, decay=0.1, normalize=True)
+FIXED = FixedStep(step_size=100.0, decay=0.1, normalize=True)
 ENV_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 ESTIMATORS = {
@@ -64,7 +65,7 @@ ESTIMATORS = {
     "FE centred, fixed ρ=1": FreeEnergy(rho=1.0),
     "FE centred, fixed ρ=1e-3": FreeEnergy(rho=1e-3),
     "FE not centred, fixed ρ=1e-3": FreeEnergy(rho=1e-3, center_score=False),
-    "LR, leave-one-out mean baseline": LikelihoodRatio(),
+    "LR, leave-one-out mean baseline": LikelihoodRatio("leave_one_out"),
 }
 STEPS = {"line search": LineSearch(), "FixedStep(100, 0.1, norm)": FIXED}
 
@@ -150,18 +151,18 @@ class ReferenceViaPoint:
     same for every path (no noise enters it), so Φ(x_k) is computed once.
     """
 
-    def __init__(self, *, n_basis=10, dt=0.01, horizon=1.0, p_star=0.2, t_star=0.3,
+    def __init__(self, *, n_basis=10, dt=0.01, duration=1.0, p_star=0.2, t_star=0.3,
                  via_weight=1e4, control_weight=1e-7, sigma=50.0, n_rollouts=K):  # fmt: skip
-        self.alpha, self.tau = np.log(100.0), horizon
+        self.alpha, self.tau = np.log(100.0), duration
         self.alpha_z = 25.0
         self.beta_z = self.alpha_z / 4.0
         self.goal, self.start = 1.0, 0.0
         self.sigma, self.k = sigma, n_rollouts
         self.p_star, self.via_weight, self.control_weight = p_star, via_weight, control_weight
-        self.n = round(horizon / dt)
+        self.n = round(duration / dt)
         self.t = np.arange(self.n + 1) * dt
         self.dt = float(np.diff(self.t)[0])
-        self.horizon = float(self.t[-1] - self.t[0])
+        self.duration = float(self.t[-1] - self.t[0])
         self.index = round(t_star / dt)
         centres = np.exp(-self.alpha * np.linspace(0.0, 1.0, n_basis))
         gaps = np.abs(np.diff(centres))
@@ -181,7 +182,7 @@ class ReferenceViaPoint:
         self.n_params = n_basis
 
     def y_at_t_star(self, theta, dw):
-        """Euler over the whole horizon for the paths of dw (N, K, P); y(t*) (K,)."""
+        """Euler over the whole duration for the paths of dw (N, K, P); y(t*) (K,)."""
         k = dw.shape[1]
         drive = self.forcing @ theta  # (N,)
         kick = self.sigma * np.einsum("nkp,np->nk", dw, self.forcing)  # (N, K)
@@ -198,7 +199,7 @@ class ReferenceViaPoint:
         return y if y_star is None else y_star
 
     def control_cost(self, theta):
-        return 0.5 * self.control_weight * float(theta @ theta) * self.horizon
+        return 0.5 * self.control_weight * float(theta @ theta) * self.duration
 
     def via_error(self, theta):
         return abs(self.y_at_t_star(theta, np.zeros((self.n, 1, self.n_params)))[0] - self.p_star)
@@ -226,31 +227,31 @@ class ReferenceViaPoint:
         rho = 1.0 / spread if spread > 0 else 1.0
         a = -rho * cost
         w = np.exp(a - logsumexp(a))
-        terms = self.control_weight * self.horizon * theta - (score - score.mean(0)) / rho
+        terms = self.control_weight * self.duration * theta - (score - score.mean(0)) / rho
         return w @ terms
 
-    def line_search(self, eta, theta, gradient, cost, evaluate):
-        """fepg.train.LineSearch() (initial 1, shrink 1/4, 4 tries), written out."""
+    def line_search(self, step_size, theta, gradient, cost, evaluate):
+        """fepg.train.LineSearch() (step_size 1, shrink 1/4, 4 tries), written out."""
         norm = np.linalg.norm(gradient)
         if not np.isfinite(norm) or norm == 0:
-            return theta, eta, cost
+            return theta, step_size, cost
         d = -gradient / norm
         for _ in range(4):
-            c1, c2 = evaluate(theta + eta * d), evaluate(theta + 2 * eta * d)
-            trials = [(eta, c1), (2 * eta, c2)]
+            c1, c2 = evaluate(theta + step_size * d), evaluate(theta + 2 * step_size * d)
+            trials = [(step_size, c1), (2 * step_size, c2)]
             curvature = cost - 2 * c1 + c2
             if curvature > 0:
-                star = eta * (3 * cost - 4 * c1 + c2) / (2 * curvature)
+                star = step_size * (3 * cost - 4 * c1 + c2) / (2 * curvature)
                 if np.isfinite(star) and star > 0:
                     trials.append((star, evaluate(theta + star * d)))
             best_step, best_cost = min(trials, key=lambda p: p[1])
             if best_cost < cost:
                 return theta + best_step * d, best_step, best_cost
-            eta *= 0.25
-        return theta, eta, cost
+            step_size *= 0.25
+        return theta, step_size, cost
 
     def train(self, seed, max_rollouts):
-        theta, eta = np.zeros(self.n_params), 1.0
+        theta, step_size = np.zeros(self.n_params), 1.0
         cost, used, update, counts = self.noiseless_cost(theta), 1, 0, []
         while used + self.k <= max_rollouts:
             dw = self.reference_noise(seed, update)
@@ -264,7 +265,7 @@ class ReferenceViaPoint:
                 spent[0] += 1
                 return self.noiseless_cost(candidate)
 
-            theta, eta, cost = self.line_search(eta, theta, g, cost, evaluate)
+            theta, step_size, cost = self.line_search(step_size, theta, g, cost, evaluate)
             used += spent[0]
             counts.append(used)
             update += 1
@@ -305,10 +306,10 @@ def check_reference(seeds, budget):
             f"{task.noiseless_metric(a.theta):.2e}, loop {ref.via_error(theta):.2e}"
         )
     print(
-        "(counts part once learning has converged: the line search's η has shrunk to ~1e-7\n"
-        " there, the parabola's curvature c - 2 c1 + c2 is ~1e-16, at the rounding level of\n"
-        " the cost (~1e-2), and whether the parabola step is tried is decided by rounding,\n"
-        " which the two implementations do in different orders)"
+        "(counts part once learning has converged: the line search's step size has shrunk\n"
+        " to ~1e-7 there, the parabola's curvature c - 2 c1 + c2 is ~1e-16, at the rounding\n"
+        " level of the cost (~1e-2), and whether the parabola step is tried is decided by\n"
+        " rounding, which the two implementations do in different orders)"
     )
     print()
 

@@ -63,7 +63,7 @@ def closed_loop_rollout(
         ``n_noise`` (e.g. :class:`TwoLinkArm`, :class:`RCCar`).
     policy : callable
         ``policy(t, s) -> u``, with s shaped like ``s0``: (n,) -> (m,) or (K, n) -> (K, m).
-        Checked for shape and finiteness at every step.
+        Its output is checked for shape and finiteness at every step.
     s0 : array_like, shape (n,) or (K, n)
         Initial state(s); a 2-d ``s0`` rolls out K paths as one batch.
     n_steps : int
@@ -87,7 +87,7 @@ def closed_loop_rollout(
     Raises
     ------
     FloatingPointError
-        When a state becomes NaN or inf (the message names the step and time).
+        When a control or a state becomes NaN or inf (the message names the step and time).
     """
     rng = np.random.default_rng(seed)
     n_steps = count(n_steps, "n_steps")
@@ -120,6 +120,8 @@ def closed_loop_rollout(
             )
         if exploration > 0:
             u = u + exploration * rng.standard_normal((*batch, m))
+        if not np.all(np.isfinite(u)):
+            raise FloatingPointError(f"the policy returned NaN or inf at step {k} (t = {t:.6g})")
         controls[..., k, :] = u
         states[..., k + 1, :] = system.step(t, states[..., k, :], u, xi if batch else xi[None])
         if not np.all(np.isfinite(states[..., k + 1, :])):
