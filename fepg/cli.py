@@ -12,8 +12,11 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -142,26 +145,69 @@ def run_learning(out: Path, seed: int, via_rollouts: int, rhythmic_rollouts: int
     return results
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``fepg`` command."""
-    parser = argparse.ArgumentParser(prog="fepg", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command")
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit status 2 (no usage dump)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+def _count(minimum: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= ``minimum``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
+def _writable_folder(text: str) -> Path:
+    """An argparse type: a folder that exists or can be made, and can be written in."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"cannot write in {text!r}: {exc.strerror}") from None
+    return path
+
+
+def _parser() -> _Parser:
+    parser = _Parser(prog="fepg", description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--debug", action="store_true", help="show the full traceback when a run fails"
+    )
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     demo = sub.add_parser(
         "demo", help="jump-diffusion check and the paper's two learning tasks; plots + JSON"
     )
-    demo.add_argument("--out", type=Path, default=Path("fepg-output"), help="output folder")
-    demo.add_argument("--paths", type=int, default=20000, help="number of paths K")
-    demo.add_argument("--steps", type=int, default=200, help="number of time steps N")
-    demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--via-rollouts", type=int, default=200, help="budget, via-point task")
-    demo.add_argument("--rhythmic-rollouts", type=int, default=600, help="budget, rhythmic task")
+    demo.add_argument(
+        "--out", type=_writable_folder, default=Path("fepg-output"), help="output folder"
+    )
+    demo.add_argument("--paths", type=_count(2), default=20000, help="number of paths K (>= 2)")
+    demo.add_argument("--steps", type=_count(1), default=200, help="number of time steps N")
+    demo.add_argument("--seed", type=_count(0), default=0, help="random seed (>= 0)")
+    demo.add_argument("--via-rollouts", type=_count(1), default=200, help="budget, via-point task")
+    demo.add_argument(
+        "--rhythmic-rollouts", type=_count(1), default=600, help="budget, rhythmic task"
+    )
     demo.add_argument("--no-learning", action="store_true", help="only the jump diffusion")
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if not argv or (argv[0].startswith("-") and argv[0] not in ("-h", "--help")):
-        argv = ["demo", *argv]  # the demo is the default command
-    args = parser.parse_args(argv)
-    if args.paths < 2 or args.steps < 1:
-        parser.error("--paths must be >= 2 and --steps >= 1")
+    demo.add_argument(
+        "--debug", action="store_true", help="show the full traceback when a run fails"
+    )
+    return parser
+
+
+def _run_demo(args: argparse.Namespace) -> int:
     summary = run_demo(args.out, args.paths, args.steps, args.seed)
     print(json.dumps(summary, indent=2))
     print(f"wrote {args.out / 'demo.png'} and {args.out / 'summary.json'}")
@@ -176,6 +222,39 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(learned, indent=2))
         print(f"wrote {args.out / 'learn.png'} and {args.out / 'learn.json'}")
     return 0 if ok else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``fepg`` command.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (``sys.argv[1:]`` by default); ``demo`` is the default command.
+
+    Returns
+    -------
+    int
+        The exit status: 0 done, 1 the run failed (one line on stderr; the traceback
+        with ``--debug``) or the demo's check missed, 2 bad arguments, 130 interrupted.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug_first = argv[:1] == ["--debug"]
+    rest = argv[1:] if debug_first else argv
+    if not rest or (rest[0].startswith("-") and rest[0] not in ("-h", "--help")):
+        rest = ["demo", *rest]  # the demo is the default command
+    args = _parser().parse_args(["--debug", *rest] if debug_first else rest)
+    try:
+        return _run_demo(args)
+    except KeyboardInterrupt:
+        print("fepg: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:
+        if args.debug:
+            raise
+        print(f"fepg: error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
+              file=sys.stderr)  # fmt: skip
+        return 1
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 ``dx = F(t, x, u) dt + C(t, x) dw + h(t, x, marks) dP`` for K paths at once,
 keeping every Brownian increment and Poisson event (DESIGN.md §1). This layer
 imports no other part of fepg; its :mod:`fepg.sde.checks` holds the argument checks
-every layer shares, and :mod:`fepg.sde.examples` ready-made models.
+every layer shares, :mod:`fepg.sde.files` the atomic, tagged ``.npz`` files every writer
+uses, and :mod:`fepg.sde.examples` ready-made models.
 """
 
 from ._model import Dimensions, JumpDiffusion, PoissonJumps
@@ -11,6 +12,7 @@ from ._noise import BLOCK_PATHS, JumpEvents, Noise, SeedLike, root_seed
 from ._paths import Paths
 from ._schemes import SCHEMES, SRI2, Euler, JumpAdaptedEuler, Milstein, Scheme
 from ._simulate import NonFiniteError, Step, simulate
+from .files import FileFormatError
 
 __all__ = [
     "BLOCK_PATHS",
@@ -18,6 +20,7 @@ __all__ = [
     "SRI2",
     "Dimensions",
     "Euler",
+    "FileFormatError",
     "JumpAdaptedEuler",
     "JumpDiffusion",
     "JumpEvents",

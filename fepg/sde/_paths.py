@@ -1,4 +1,4 @@
-"""The result of a simulation, and its pickle-free ``.npz`` file format."""
+"""The result of a simulation, and its pickle-free ``.npz`` file format (:mod:`fepg.sde.files`)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._noise import _EVENT_FIELDS, JumpEvents, Noise
+from .files import FileFormatError, read_npz, write_npz
 
 __all__ = ["Paths"]
 
@@ -49,6 +50,11 @@ class Paths:
     nonfinite_step: NDArray[np.int64] | None = None
     method: str = "euler"
 
+    def __post_init__(self) -> None:
+        problem = _inconsistency(self)
+        if problem:
+            raise ValueError(f"inconsistent Paths: {problem}")
+
     @property
     def n_paths(self) -> int:
         """Number of paths K."""
@@ -77,7 +83,16 @@ class Paths:
         return self.noise
 
     def save(self, file: str | PathLike) -> None:
-        """Write to an ``.npz`` file that :meth:`load` reads without pickle."""
+        """Write to an ``.npz`` file that :meth:`load` reads without pickle.
+
+        The file is written atomically (:func:`fepg.sde.files.write_npz`): an interrupted
+        save leaves the previous file, or none.
+
+        Parameters
+        ----------
+        file : str or path-like
+            ``.npz`` is appended when missing, as :meth:`load` does.
+        """
         arrays: dict[str, np.ndarray] = {
             "t": self.t,
             "x": self.x,
@@ -98,13 +113,43 @@ class Paths:
             if self.noise.events is not None:
                 for f in _EVENT_FIELDS:
                     arrays[f"events/{f}"] = getattr(self.noise.events, f)
-        np.savez(file, **arrays)
+        write_npz(file, arrays, kind="paths")
 
     @classmethod
     def load(cls, file: str | PathLike) -> Paths:
-        """Read a file written by :meth:`save` (``allow_pickle=False``)."""
-        with np.load(file, allow_pickle=False) as data:
-            d = {k: data[k] for k in data.files}
+        """Read a file written by :meth:`save` (``allow_pickle=False``).
+
+        Parameters
+        ----------
+        file : str or path-like
+            ``.npz`` is appended when missing.
+
+        Returns
+        -------
+        Paths
+
+        Raises
+        ------
+        FileNotFoundError
+            No such file.
+        fepg.sde.files.FileFormatError
+            Not a Paths file (truncated, corrupted, foreign, another fepg kind), or its
+            arrays miss entries or disagree in shape or dtype.
+        """
+        d = read_npz(file, kind="paths")
+        missing = [k for k in ("t", "x", "grid", "method") if k not in d]
+        if missing:
+            raise FileFormatError(f"{file}: a Paths file needs entries {missing}")
+        try:
+            return cls._from_arrays(d)
+        except (ValueError, TypeError) as exc:
+            raise FileFormatError(f"{file}: {exc}") from None
+
+    @classmethod
+    def _from_arrays(cls, d: dict[str, np.ndarray]) -> Paths:
+        for name, kinds in _DTYPES.items():
+            if name in d and d[name].dtype.kind not in kinds:
+                raise ValueError(f"entry {name!r} has dtype {d[name].dtype}")
         noise = None
         if "noise/dW" in d:
             events = None
@@ -124,3 +169,39 @@ class Paths:
             nonfinite_step=d.get("nonfinite_step"),
             method=str(d["method"]),
         )
+
+
+_DTYPES = {
+    "t": "f", "x": "f", "grid": "f", "u": "f", "method": "U", "nonfinite_step": "iu",
+    "noise/dW": "f", "noise/dN": "iu", "noise/I": "f", "events/path": "iu",
+    "events/step": "iu", "events/counter": "iu", "events/time": "f", "events/mark": "f",
+    "events/w_offset": "f",
+}  # fmt: skip
+
+
+def _inconsistency(p: Paths) -> str:
+    """What is wrong with the shapes of a :class:`Paths`, or ``""``."""
+    t, x, grid = np.asarray(p.t), np.asarray(p.x), np.asarray(p.grid)
+    if grid.ndim != 1 or grid.size < 2 or not np.all(np.diff(grid) > 0):
+        return f"grid must be increasing with shape (N+1,), N >= 1, got shape {grid.shape}"
+    if t.ndim != 1 or not np.all(np.isin(t, grid)):
+        return f"t (shape {t.shape}) must be times of the grid"
+    if x.ndim != 3 or x.shape[1] != t.size:
+        return f"x must have shape (K, {t.size}, n) for t of {t.size} times, got {x.shape}"
+    k, n_steps = x.shape[0], grid.size - 1
+    if p.u is not None and (np.ndim(p.u) != 3 or np.shape(p.u)[:2] != (k, n_steps)):
+        return f"u must have shape ({k}, {n_steps}, p), got {np.shape(p.u)}"
+    if p.nonfinite_step is not None and np.shape(p.nonfinite_step) != (k,):
+        return f"nonfinite_step must have shape ({k},), got {np.shape(p.nonfinite_step)}"
+    for name, value in p.totals.items():
+        if np.shape(value)[:1] != (k,):
+            return f"totals[{name!r}] must have {k} rows, got shape {np.shape(value)}"
+    if p.noise is not None:
+        dw, dn = np.asarray(p.noise.dW), np.asarray(p.noise.dN)
+        if dw.ndim != 3 or dw.shape[:2] != (k, n_steps):
+            return f"noise.dW must have shape ({k}, {n_steps}, m), got {dw.shape}"
+        if dn.ndim != 3 or dn.shape[:2] != (k, n_steps):
+            return f"noise.dN must have shape ({k}, {n_steps}, q), got {dn.shape}"
+        if np.shape(p.noise.t) != grid.shape:
+            return f"noise.t must be the grid, shape {grid.shape}, got {np.shape(p.noise.t)}"
+    return ""

@@ -19,7 +19,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from os import PathLike
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,6 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 from fepg.gradients import GradientEstimate
 from fepg.sde import SeedLike, root_seed
 from fepg.sde.checks import count, nonnegative, positive
+from fepg.sde.files import FileFormatError, npz_path, read_npz, write_npz
 
 from ._protocols import RolloutTask, StepRule
 from ._result import LearningResult
@@ -224,7 +224,9 @@ def train(
     callback : callable, optional
         ``callback(update, theta, record)`` after each update; returning True stops.
     checkpoint : path, optional
-        ``.npz`` written after every update and resumed from if it exists.
+        ``.npz`` written (atomically) after every update and resumed from if it exists;
+        ``.npz`` is appended when missing. A checkpoint of another configuration (task,
+        estimator, step rule, seed, θ₀) is refused with both configurations named.
     monitor : bool
         Record the noiseless cost and metric after each update (not counted).
     progress : bool
@@ -264,7 +266,7 @@ def train(
     thetas = [theta.copy()]
     state = step.init()
     start_update, used, elapsed = 0, 0, 0.0
-    if checkpoint is not None and Path(checkpoint).exists():
+    if checkpoint is not None and npz_path(checkpoint).exists():
         thetas, history, state, start_update, used, elapsed = _load(checkpoint, config)
         theta = np.array(thetas[-1])
     steps_per_rollout = len(getattr(task, "t", ())) - 1
@@ -331,20 +333,34 @@ def train(
 def _save(path, config, thetas, history, state, update, used, elapsed) -> None:
     meta = {"config": config, "state": state, "update": update, "used": used,
             "elapsed": elapsed}  # fmt: skip
-    tmp = Path(str(path) + ".tmp.npz")
-    np.savez(tmp, thetas=np.array(thetas), meta=np.array(json.dumps(meta)),
-             **{f"history/{k}": np.array(v) for k, v in history.items()})  # fmt: skip
-    tmp.replace(path)
+    arrays = {f"history/{k}": np.array(v, dtype=float) for k, v in history.items()}
+    write_npz(path, {"thetas": np.array(thetas), "meta": np.array(json.dumps(meta)), **arrays},
+              kind="checkpoint")  # fmt: skip
 
 
 def _load(path, config):
-    with np.load(path, allow_pickle=False) as data:
+    data = read_npz(path, kind="checkpoint")
+    try:
         meta = json.loads(str(data["meta"]))
-        if meta["config"] != config:
-            raise ValueError(
-                f"checkpoint {path} was written by another configuration:\n{meta['config']}\n"
-                f"now:\n{config}"
-            )
-        thetas = list(data["thetas"])
+        thetas = np.asarray(data["thetas"], dtype=float)
         history = {k: data[f"history/{k}"].tolist() for k in _HISTORY_FIELDS}
-    return thetas, history, meta["state"], meta["update"], meta["used"], meta["elapsed"]
+        state, update, used, elapsed = (
+            meta["state"], int(meta["update"]), int(meta["used"]), float(meta["elapsed"])
+        )  # fmt: skip
+        saved_config = meta["config"]
+    except (KeyError, ValueError, TypeError) as exc:
+        raise FileFormatError(f"checkpoint {path} is damaged: {exc!r}") from None
+    if saved_config != config:
+        raise ValueError(
+            f"checkpoint {path} was written by another configuration:\n{saved_config}\n"
+            f"now:\n{config}"
+        )
+    if (
+        thetas.ndim != 2
+        or thetas.shape[0] != update + 1
+        or any(len(v) != update for v in history.values())
+    ):
+        raise FileFormatError(
+            f"checkpoint {path} is damaged: {update} updates but thetas {thetas.shape}"
+        )
+    return list(thetas), history, state, update, used, elapsed

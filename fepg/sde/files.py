@@ -1,0 +1,137 @@
+"""fepg's files: tagged ``.npz`` archives, written atomically and read without pickle.
+
+Every writer of fepg (:meth:`fepg.sde.Paths.save`, training checkpoints) goes through
+:func:`write_npz`, which writes to a temporary file in the destination's folder and
+renames it over the destination (``os.replace``): an interrupted save leaves the old
+file, or none, never a partial one. Each archive carries a ``format`` entry
+``"fepg/<kind>/<version>"``; :func:`read_npz` checks it, so a file of another kind (or
+not of fepg at all) is refused by name. Every problem with a file's contents is one
+error type, :class:`FileFormatError`, whose message names the file.
+
+``save("run")`` and ``load("run")`` name the same file, ``run.npz`` (:func:`npz_path`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+import zipfile
+from os import PathLike
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["FORMAT_VERSION", "FileFormatError", "npz_path", "read_npz", "write_npz"]
+
+FORMAT_VERSION = 1
+"""Version of the archive layout written by this fepg."""
+
+
+class FileFormatError(ValueError):
+    """A file that is not what its reader expects: truncated, corrupted, foreign, another kind."""
+
+
+def npz_path(file: str | PathLike) -> Path:
+    """The file a name refers to: ``name`` as given if it ends in ``.npz``, else ``name.npz``.
+
+    Parameters
+    ----------
+    file : str or path-like
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(file)
+    return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+
+def _tag(kind: str) -> str:
+    return f"fepg/{kind}/{FORMAT_VERSION}"
+
+
+def write_npz(file: str | PathLike, arrays: dict[str, np.ndarray], *, kind: str) -> Path:
+    """Write ``arrays`` and the tag of ``kind`` to ``file`` atomically.
+
+    Parameters
+    ----------
+    file : str or path-like
+        Destination (``.npz`` is appended when missing).
+    arrays : dict of str to ndarray
+        Entries of the archive (no object arrays: they would need pickle).
+    kind : str
+        What the file holds (``"paths"``, ``"checkpoint"``), checked by :func:`read_npz`.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        An array of dtype object (it could only be stored with pickle).
+    OSError
+        The folder does not exist or cannot be written.
+    """
+    path = npz_path(file)
+    for name, value in arrays.items():
+        if np.asarray(value).dtype == object:
+            raise ValueError(f"{path}: entry {name!r} is an object array, which needs pickle")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, format=np.array(_tag(kind)), **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_npz(file: str | PathLike, *, kind: str) -> dict[str, np.ndarray]:
+    """Read an archive written by :func:`write_npz` for ``kind``, without pickle.
+
+    Parameters
+    ----------
+    file : str or path-like
+        The file (``.npz`` is appended when missing).
+    kind : str
+        The kind the caller expects.
+
+    Returns
+    -------
+    dict of str to ndarray
+        Every entry but the tag.
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file.
+    FileFormatError
+        The file is not a zip archive (truncated, corrupted, text, another format), an
+        entry cannot be read, it has no fepg tag, or it is of another kind or version.
+    """
+    path = npz_path(file)
+    if not path.exists():
+        raise FileNotFoundError(f"no file {path}")
+    if not zipfile.is_zipfile(path):
+        raise FileFormatError(
+            f"{path} is not an .npz archive (truncated, corrupted or another format)"
+        )
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            entries = {name: data[name] for name in data.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        reason = "an entry holds Python objects" if "pickle" in str(exc) else str(exc)
+        raise FileFormatError(f"{path} cannot be read: {reason}") from None
+    tag = entries.pop("format", None)
+    if tag is None or tag.dtype.kind != "U" or tag.shape != ():
+        raise FileFormatError(f"{path} is not a fepg file (it has no fepg format tag)")
+    if str(tag) != _tag(kind):
+        raise FileFormatError(f"{path} holds {str(tag)!r}; expected {_tag(kind)!r}")
+    return entries
