@@ -50,11 +50,6 @@ class Paths:
     nonfinite_step: NDArray[np.int64] | None = None
     method: str = "euler"
 
-    def __post_init__(self) -> None:
-        problem = _inconsistency(self)
-        if problem:
-            raise ValueError(f"inconsistent Paths: {problem}")
-
     @property
     def n_paths(self) -> int:
         """Number of paths K."""
@@ -141,9 +136,13 @@ class Paths:
         if missing:
             raise FileFormatError(f"{file}: a Paths file needs entries {missing}")
         try:
-            return cls._from_arrays(d)
+            paths = cls._from_arrays(d)
         except (ValueError, TypeError) as exc:
             raise FileFormatError(f"{file}: {exc}") from None
+        problem = _inconsistency(paths)
+        if problem:
+            raise FileFormatError(f"{file}: inconsistent Paths: {problem}")
+        return paths
 
     @classmethod
     def _from_arrays(cls, d: dict[str, np.ndarray]) -> Paths:
