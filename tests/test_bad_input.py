@@ -163,9 +163,9 @@ def test_policy_and_control_mismatches():
 @pytest.mark.parametrize(
     ("kw", "exc", "match"),
     [
-        ({"n_paths": 0}, ValueError, "n_paths must be a positive int, got 0"),
-        ({"n_paths": 2.5}, ValueError, "n_paths must be a positive int"),
-        ({"chunk_size": 0}, ValueError, "chunk_size must be a positive int"),
+        ({"n_paths": 0}, ValueError, "n_paths must be an int >= 1, got 0"),
+        ({"n_paths": 2.5}, ValueError, "n_paths must be an int >= 1, got 2.5"),
+        ({"chunk_size": 0}, ValueError, "chunk_size must be an int >= 1"),
         ({"save_at": "middle"}, ValueError, "save_at must be 'all', 'final'"),
         ({"save_at": [3, 2]}, ValueError, "save_at indices must increase strictly"),
         ({"save_at": [0, 11]}, ValueError, r"within \[0, 10\]"),

@@ -47,13 +47,17 @@ def _shape_error(fn_name: str, expected: tuple, got: object) -> ValueError:
     return ValueError(f"{fn_name} must return an array of shape {expected}, got {what}")
 
 
-def _as_float_array(value: object, fn_name: str, expected: tuple) -> NDArray[np.float64]:
+def _as_float_array(
+    value: object, fn_name: str, expected: tuple, finite: bool = False, t: float = 0.0
+) -> NDArray[np.float64]:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise _shape_error(fn_name, expected, value) from exc
     if arr.shape != expected:
         raise _shape_error(fn_name, expected, value)
+    if finite and not np.all(np.isfinite(arr)):
+        raise ValueError(f"{fn_name} returned NaN or inf at t = {t:.6g} (its first call)")
     return arr
 
 
@@ -239,6 +243,8 @@ class JumpDiffusion:
     ) -> None:
         if not callable(drift):
             raise TypeError(f"drift must be callable, got {type(drift).__name__}")
+        if not isinstance(name, str):
+            raise TypeError(f"name must be a str, got {type(name).__name__}")
         if noise not in NOISE_FORMS:
             raise ValueError(f"noise must be one of {NOISE_FORMS}, got {noise!r}")
         if jumps is not None and not isinstance(jumps, PoissonJumps):
@@ -373,7 +379,14 @@ class JumpDiffusion:
         return np.einsum("knm,km->kn", c, dw)
 
     # -- validation -------------------------------------------------------------
-    def probe(self, t0: float, x: NDArray[np.float64], u: NDArray[np.float64] | None) -> Dimensions:
+    def probe(
+        self,
+        t0: float,
+        x: NDArray[np.float64],
+        u: NDArray[np.float64] | None,
+        *,
+        check_finite: bool = False,
+    ) -> Dimensions:
         """Evaluate every function once on the batch ``x`` and check all shapes.
 
         Parameters
@@ -384,41 +397,50 @@ class JumpDiffusion:
             States.
         u : ndarray, shape (K, p), or None
             Controls, when a policy is used.
+        check_finite : bool
+            Also refuse outputs holding NaN or inf (naming the function).
 
         Returns
         -------
         Dimensions
             n, m, p and q of this model.
         """
+        if not isinstance(x, np.ndarray) or x.ndim != 2:
+            raise ValueError(f"x must be a batch of states (K, n), got shape {np.shape(x)}")
         k, n = x.shape
+        fin = {"finite": check_finite, "t": float(t0)}
         if self.takes_control and u is None:
             raise TypeError(f"{self.name}: drift takes (t, x, u) but no policy was given")
         if not self.takes_control and u is not None:
             raise TypeError(f"{self.name}: a policy was given but drift takes only (t, x)")
         p = 0 if u is None else u.shape[1]
         f = self.drift_at(t0, x, u)
-        _as_float_array(f, f"{self.name} drift", (k, n))
+        _as_float_array(f, f"{self.name} drift", (k, n), **fin)
         c = self.diffusion_at(t0, x)
         if self.noise == "diagonal":
-            _as_float_array(c, f"{self.name} diffusion (diagonal)", (k, n))
+            _as_float_array(c, f"{self.name} diffusion (diagonal)", (k, n), **fin)
             m = n
             if self.diffusion_derivative is not None:
                 d = self.diffusion_derivative(t0, x)
-                _as_float_array(d, f"{self.name} diffusion_derivative", (k, n))
-        elif self.noise == "additive":
-            c = np.asarray(c, dtype=float)
-            if c.ndim != 2 or c.shape[0] != n:
-                raise _shape_error(f"{self.name} diffusion (additive)", (n, "m"), c)
-            m = c.shape[1]
+                _as_float_array(d, f"{self.name} diffusion_derivative", (k, n), **fin)
         else:
-            c = np.asarray(c, dtype=float)
-            if c.ndim != 3 or c.shape[:2] != (k, n):
-                raise _shape_error(f"{self.name} diffusion (general)", (k, n, "m"), c)
-            m = c.shape[2]
+            try:
+                c = np.asarray(c, dtype=float)
+            except (TypeError, ValueError):
+                raise _shape_error(f"{self.name} diffusion ({self.noise})", ("...",), c) from None
+            if self.noise == "additive":
+                if c.ndim != 2 or c.shape[0] != n:
+                    raise _shape_error(f"{self.name} diffusion (additive)", (n, "m"), c)
+                m = c.shape[1]
+            else:
+                if c.ndim != 3 or c.shape[:2] != (k, n):
+                    raise _shape_error(f"{self.name} diffusion (general)", (k, n, "m"), c)
+                m = c.shape[2]
+            _as_float_array(c, f"{self.name} diffusion ({self.noise})", c.shape, **fin)
         q = 0
         if self.jumps is not None:
             q = self.jumps.q
             marks = None if self.jumps.marks is None else np.ones((k, q))
             h = self.jumps.jump_sizes(t0, x, marks)
-            _as_float_array(h, f"{self.name} jump amplitude", (k, n, q))
+            _as_float_array(h, f"{self.name} jump amplitude", (k, n, q), **fin)
         return Dimensions(n=n, m=m, p=p, q=q)

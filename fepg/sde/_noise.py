@@ -22,6 +22,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from . import checks
+
 __all__ = [
     "BLOCK_PATHS",
     "JumpEvents",
@@ -43,17 +45,12 @@ SeedLike = int | np.random.Generator | np.random.SeedSequence | None
 
 def root_seed(seed: SeedLike) -> np.random.SeedSequence:
     """Turn a seed, Generator or SeedSequence into the root SeedSequence of a run."""
+    seed = checks.seed(seed)
     if isinstance(seed, np.random.SeedSequence):
         return seed
     if isinstance(seed, np.random.Generator):
         return np.random.SeedSequence(seed.integers(0, 2**63, size=4).tolist())
-    if seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
-        if seed is not None and seed < 0:
-            raise ValueError(f"seed must be an int >= 0, got {seed!r}")
-        return np.random.SeedSequence(None if seed is None else int(seed))
-    raise TypeError(
-        f"seed must be None, an int, a numpy Generator or SeedSequence, got {type(seed).__name__}"
-    )
+    return np.random.SeedSequence(seed)
 
 
 def _stream(root: np.random.SeedSequence, *key: int) -> np.random.Generator:
@@ -164,7 +161,8 @@ class Noise:
             Must divide N.
         """
         n_steps = self.dW.shape[1]
-        if not isinstance(factor, (int, np.integer)) or factor < 1 or n_steps % factor:
+        factor = checks.count(factor, "factor")
+        if n_steps % factor:
             raise ValueError(f"factor must be a positive divisor of N={n_steps}, got {factor!r}")
         k, _, m = self.dW.shape
         n_coarse = n_steps // factor
@@ -328,6 +326,8 @@ def _draw_events(root, block, t, dw, dn, mark_sampler) -> JumpEvents:
         mark = np.asarray(mark_sampler(_stream(root, block, _MARKS), n_events), dtype=float)
         if mark.shape != (n_events,):
             raise ValueError(f"marks sampler must return shape ({n_events},), got {mark.shape}")
+        if not np.all(np.isfinite(mark)):
+            raise ValueError("marks sampler returned NaN or inf")
     w_offset = _bridge(root, block, t, dw, path, step, time, m)
     return JumpEvents(path, step, counter, time, mark, w_offset)
 

@@ -149,6 +149,9 @@ class Paths:
         for name, kinds in _DTYPES.items():
             if name in d and d[name].dtype.kind not in kinds:
                 raise ValueError(f"entry {name!r} has dtype {d[name].dtype}")
+        for name, value in d.items():
+            if name.startswith("totals/") and value.dtype.kind not in "fiu":
+                raise ValueError(f"entry {name!r} has dtype {value.dtype}")
         noise = None
         if "noise/dW" in d:
             events = None
@@ -203,4 +206,29 @@ def _inconsistency(p: Paths) -> str:
             return f"noise.dN must have shape ({k}, {n_steps}, q), got {dn.shape}"
         if np.shape(p.noise.t) != grid.shape:
             return f"noise.t must be the grid, shape {grid.shape}, got {np.shape(p.noise.t)}"
+        m, q = dw.shape[2], dn.shape[2]
+        if p.noise.I is not None and np.shape(p.noise.I) != (k, n_steps, m, m):
+            return f"noise.I must have shape ({k}, {n_steps}, {m}, {m}), got {np.shape(p.noise.I)}"
+        if p.noise.events is not None:
+            problem = _events_inconsistency(p.noise.events, k, n_steps, m, q)
+            if problem:
+                return problem
+    return ""
+
+
+def _events_inconsistency(ev: JumpEvents, k: int, n_steps: int, m: int, q: int) -> str:
+    """What is wrong with jump events of K paths, N steps, m Brownian motions and q counters."""
+    e = np.shape(ev.path)
+    for f in _EVENT_FIELDS[:-1]:
+        if np.shape(getattr(ev, f)) != e or len(e) != 1:
+            got = np.shape(getattr(ev, f))
+            return f"events.{f} must have shape (E,) like events.path {e}, got {got}"
+    if np.shape(ev.w_offset) != (*e, m):
+        return f"events.w_offset must have shape ({e[0]}, {m}), got {np.shape(ev.w_offset)}"
+    for f, size in (("path", k), ("step", n_steps), ("counter", q)):
+        index = np.asarray(getattr(ev, f))
+        if index.size and (index.min() < 0 or index.max() >= size):
+            return (
+                f"events.{f} must lie in [0, {size}), got values in [{index.min()}, {index.max()}]"
+            )
     return ""

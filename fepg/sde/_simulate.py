@@ -9,10 +9,12 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import checks
 from ._model import Dimensions, JumpDiffusion
 from ._noise import Noise, SeedLike, concatenate, draw_noise, root_seed
 from ._paths import Paths
 from ._schemes import SCHEMES, StepInputs
+from ._schemes._base import event_jumps
 
 __all__ = ["NonFiniteError", "Policy", "Step", "simulate"]
 
@@ -36,13 +38,17 @@ class NonFiniteError(FloatingPointError):
         ``t[step]``.
     method : str
         The scheme in use.
+    reason : str, optional
+        What was not finite there, when known (e.g. "the policy returned NaN or inf at
+        the path's state"), found by evaluating the coefficients once more after the fact.
     """
 
-    def __init__(self, path: int, step: int, time: float, method: str) -> None:
-        self.path, self.step, self.time = path, step, time
+    def __init__(self, path: int, step: int, time: float, method: str, reason: str = "") -> None:
+        self.path, self.step, self.time, self.reason = path, step, time, reason
+        why = f": {reason}" if reason else ""
         super().__init__(
             f"path {path} became non-finite (NaN or inf) in step {step} "
-            f"(t = {time:.6g} -> next grid point) with method {method!r}; "
+            f"(t = {time:.6g} -> next grid point) with method {method!r}{why}; "
             "pass on_nonfinite='flag' to mark such paths instead of raising"
         )
 
@@ -126,8 +132,18 @@ def simulate(
     record_noise : bool
         Keep the noise in the result (needed for replay and estimators).
     on_nonfinite : {"raise", "flag"}
-        On NaN/inf raise :class:`NonFiniteError` naming path and step, or record
-        the first bad step per path in ``Paths.nonfinite_step``.
+        On NaN/inf raise :class:`NonFiniteError` naming path, step and (when it can
+        tell) the callable that returned NaN or inf, or record the first bad step per
+        path in ``Paths.nonfinite_step``. With ``"raise"`` the outputs of the first
+        evaluation (drift, diffusion, jumps, policy) are also checked finite, and the
+        ``accumulate`` totals at the end.
+
+    Notes
+    -----
+    The user's callables are checked in full once per run: the first evaluation is on
+    the whole first chunk of paths (shapes, and finiteness with ``on_nonfinite="raise"``);
+    after it, every step checks only the shape of the policy's and the accumulators'
+    outputs (O(1) per step).
 
     Returns
     -------
@@ -150,7 +166,7 @@ def simulate(
         raise ValueError(f"unknown method {method!r}; choose one of {sorted(SCHEMES)}")
     scheme_cls = SCHEMES[method]
     scheme_cls.check(model)
-    grid = _check_grid(t)
+    grid = checks.time_grid(t, "t")
     n_steps = grid.size - 1
     x0 = _check_x0(x0)
     k_total = _resolve_n_paths(n_paths, x0, noise)
@@ -161,20 +177,21 @@ def simulate(
     if on_nonfinite not in ("raise", "flag"):
         raise ValueError(f"on_nonfinite must be 'raise' or 'flag', got {on_nonfinite!r}")
     save_idx = _check_save_at(save_at, n_steps)
-    if chunk_size is None:
-        chunk_size = k_total
-    if not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
-        raise ValueError(f"chunk_size must be a positive int, got {chunk_size!r}")
+    chunk_size = k_total if chunk_size is None else checks.count(chunk_size, "chunk_size")
     accumulate = dict(accumulate or {})
     for name, fn in accumulate.items():
         if not callable(fn):
             raise TypeError(f"accumulate[{name!r}] must be callable (Step) -> array")
 
-    probe_x = _initial_states(x0, 0, min(k_total, 4))
+    # every callable once, on the whole first chunk (a fixed number of rows is caught here)
+    strict = on_nonfinite == "raise"
+    probe_x = _initial_states(x0, 0, min(k_total, chunk_size))
     probe_u = None
     if policy is not None:
-        probe_u = _check_policy_output(policy(grid[0], probe_x), probe_x.shape[0])
-    dims = model.probe(grid[0], probe_x, probe_u)
+        probe_u = _policy_output(policy(grid[0], probe_x), probe_x.shape[0], None, 0, grid[0])
+        if strict and not np.all(np.isfinite(probe_u)):
+            raise ValueError(f"policy returned NaN or inf at t = {grid[0]:.6g} (its first call)")
+    dims = model.probe(grid[0], probe_x, probe_u, check_finite=strict)
     if noise is not None:
         _check_noise(noise, grid, dims, k_total, scheme_cls.needs_iterated_integrals, method)
     root = root_seed(seed) if noise is None else None
@@ -244,11 +261,23 @@ def _integrate_chunk(
     inputs = StepInputs.build(model, noise)
     totals = {}
     bad_step = np.full(k, -1) if on_nonfinite == "flag" else None
+    u = None
+
+    def explain(i: int, row: int) -> str:
+        # only after a failure: the step's inputs, from storage or the current step
+        if save_all:
+            x_i, u_i = xs[i], None if us is None else us[i]
+        else:
+            x_i, u_i = x, u
+        return _culprit(model, inputs, i, grid[i], x_i, u_i, row, policy is not None)
+
+    u_shape = (k, dims.p)
     for j in range(n_steps):
         tj = grid[j]
-        u = None
         if policy is not None:
-            u = np.asarray(policy(tj, x), dtype=float)
+            u = policy(tj, x)
+            if u.__class__ is not np.ndarray or u.shape != u_shape or u.dtype != np.float64:
+                u = _policy_output(u, k, dims.p, j, tj)  # convert, or say what is wrong
             if us is not None:
                 us[j] = u
         slot = slot_of[j + 1]
@@ -256,7 +285,7 @@ def _integrate_chunk(
         x_next = scheme.step(inputs, j, tj, dt[j], x, u, out)
         if not save_all:
             if not np.isfinite(np.add.reduce(x_next, axis=None)):
-                _on_nonfinite(x_next, j, tj, bad_step, offset, scheme.name)
+                _on_nonfinite(x_next, j, tj, bad_step, offset, scheme.name, explain)
         elif (j + 1) % _CHECK_EVERY == 0 or j + 1 == n_steps:
             # stored states: one reduction over the last window of steps, then locate
             lo = j + 1 - ((j % _CHECK_EVERY) + 1)
@@ -264,34 +293,121 @@ def _integrate_chunk(
                 out[...] = x_next
             if not np.isfinite(np.add.reduce(xs[lo + 1 : j + 2], axis=None)):
                 for i in range(lo, j + 1):
-                    _on_nonfinite(xs[i + 1], i, grid[i], bad_step, offset, scheme.name)
+                    _on_nonfinite(xs[i + 1], i, grid[i], bad_step, offset, scheme.name, explain)
         if accumulate:
             step = Step(j, tj, dt[j], x, x_next, u, inputs.dw[j], inputs.dn[j])
             for name, fn in accumulate.items():
-                value = np.asarray(fn(step), dtype=float)
+                value = _accumulated(fn(step), name, k, totals.get(name), j)
                 if j == 0:
-                    if value.ndim == 0 or value.shape[0] != k:
-                        raise ValueError(
-                            f"accumulate[{name!r}] must return an array with leading "
-                            f"dimension K={k}, got shape {value.shape}"
-                        )
                     totals[name] = value.copy()
                 else:
                     totals[name] += value
         if out is not None and x_next is not out:
             out[...] = x_next
         x = x_next
+    if bad_step is None:  # on_nonfinite="raise": no NaN may hide in a total either
+        for name, total in totals.items():
+            if not np.all(np.isfinite(total)):
+                rows = np.flatnonzero(~np.isfinite(total.reshape(k, -1)).all(axis=1))
+                raise ValueError(
+                    f"accumulate[{name!r}] returned NaN or inf: its total over the run is not "
+                    f"finite for paths {(offset + rows[:10]).tolist()}"
+                )
     return xs, us, totals, bad_step
 
 
-def _on_nonfinite(x_next, j, tj, bad_step, offset, method):
+def _accumulated(value, name, k, total, j) -> NDArray[np.float64]:
+    """An accumulator's output: (K, ...) at step 0, the shape of its total after (O(1))."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"accumulate[{name!r}] must return an array with leading dimension K={k}, got a "
+            f"{type(value).__name__} at step {j}"
+        ) from None
+    if total is None:
+        if arr.ndim == 0 or arr.shape[0] != k:
+            raise ValueError(
+                f"accumulate[{name!r}] must return an array with leading dimension K={k}, "
+                f"got shape {arr.shape}"
+            )
+    elif arr.shape != total.shape:
+        raise ValueError(
+            f"accumulate[{name!r}] returned shape {arr.shape} at step {j}, but shape "
+            f"{total.shape} at step 0: the shape must stay the same"
+        )
+    return arr
+
+
+def _policy_output(value, k, p, j, tj) -> NDArray[np.float64]:
+    """The policy's control (K, p), checked in O(1) (p None: any width, the first call)."""
+    try:
+        u = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        want = f"({k}, {'p' if p is None else p})"
+        raise ValueError(
+            f"policy must return an array of shape {want}, got a {type(value).__name__} at "
+            f"step {j} (t = {tj:.6g})"
+        ) from None
+    if u.ndim != 2 or u.shape[0] != k or (p is not None and u.shape[1] != p):
+        want = f"({k}, {'p' if p is None else p})"
+        at = "" if p is None else f" at step {j} (t = {tj:.6g})"
+        raise ValueError(f"policy must return an array of shape {want}, got shape {u.shape}{at}")
+    return u
+
+
+def _on_nonfinite(x_next, j, tj, bad_step, offset, method, explain=None):
     bad = ~np.isfinite(x_next).all(axis=1)
     if not bad.any():  # the sum overflowed although every entry is finite
         return
     if bad_step is None:
-        raise NonFiniteError(offset + int(np.flatnonzero(bad)[0]), j, float(tj), method)
+        row = int(np.flatnonzero(bad)[0])
+        reason = explain(j, row) if explain is not None else ""
+        raise NonFiniteError(offset + row, j, float(tj), method, reason)
     new = bad & (bad_step < 0)
     bad_step[new] = j
+
+
+def _culprit(model, inputs, j, tj, x, u, row, has_policy) -> str:
+    """Which input of step j was NaN or inf for path ``row`` (after a failure only).
+
+    The coefficients are evaluated once more on the whole chunk at the step's start
+    (the state there is finite); a callable that fails now is simply not blamed.
+    """
+    name = model.name
+    with np.errstate(all="ignore"):
+        try:
+            if has_policy and u is not None and not np.all(np.isfinite(u[row])):
+                return "the policy returned NaN or inf at the path's state"
+            if not np.all(np.isfinite(inputs.dw[j][row])):
+                return "the replayed noise holds NaN or inf (dW)"
+            f = np.asarray(model.drift_at(tj, x, u), dtype=float)
+            if not np.all(np.isfinite(f[row])):
+                return f"the drift of {name} returned NaN or inf at the path's state"
+            c = np.asarray(model.diffusion_at(tj, x), dtype=float)
+            if not np.all(np.isfinite(c if model.noise == "additive" else c[row])):
+                return f"the diffusion of {name} returned NaN or inf at the path's state"
+            if model.diffusion_derivative is not None:
+                d = np.asarray(model.diffusion_derivative(tj, x), dtype=float)
+                if not np.all(np.isfinite(d[row])):
+                    return f"the diffusion_derivative of {name} returned NaN or inf"
+            ev, rows = inputs.noise.events, inputs.events_in_step(j)
+            if model.jumps is not None and rows is not None:
+                mine = rows[ev.path[rows] == row]
+                if mine.size and not np.all(np.isfinite(ev.mark[mine])):
+                    return f"the marks sampler of {name} returned NaN or inf"
+                if mine.size:
+                    h = np.asarray(
+                        event_jumps(model, ev, mine, tj, np.repeat(x[row : row + 1], mine.size, 0))
+                    )
+                    if not np.all(np.isfinite(h)):
+                        return f"the jump amplitude of {name} returned NaN or inf"
+        except Exception:  # a diagnosis only: the NonFiniteError is raised anyway
+            return ""
+    return (
+        "every coefficient is finite at the start of the step, so the step itself "
+        "overflowed (the path diverges, or the grid is too coarse)"
+    )
 
 
 def _assemble(parts, grid, save_idx, noise, record_noise, method, has_policy) -> Paths:
@@ -323,22 +439,6 @@ def _assemble(parts, grid, save_idx, noise, record_noise, method, has_policy) ->
 
 
 # -- argument checks -----------------------------------------------------------
-def _check_grid(t: ArrayLike) -> NDArray[np.float64]:
-    grid = np.asarray(t, dtype=float)
-    if grid.ndim != 1 or grid.size < 2:
-        raise ValueError(f"t must be a 1-d grid with at least 2 points, got shape {grid.shape}")
-    if not np.all(np.isfinite(grid)):
-        raise ValueError("t contains NaN or inf")
-    steps = np.diff(grid)
-    if np.any(steps <= 0):
-        bad = int(np.flatnonzero(steps <= 0)[0])
-        raise ValueError(
-            f"t must be strictly increasing; t[{bad}] = {float(grid[bad])!r} >= t[{bad + 1}] = "
-            f"{float(grid[bad + 1])!r}"
-        )
-    return grid
-
-
 def _check_x0(x0: ArrayLike) -> NDArray[np.float64]:
     arr = np.asarray(x0, dtype=float)
     if arr.ndim not in (1, 2) or arr.shape[-1] == 0:
@@ -355,8 +455,7 @@ def _resolve_n_paths(n_paths, x0, noise) -> int:
         if x0.ndim == 2:
             return x0.shape[0]
         raise TypeError("n_paths is required when x0 has shape (n,) and no noise is given")
-    if isinstance(n_paths, bool) or not isinstance(n_paths, (int, np.integer)) or n_paths < 1:
-        raise ValueError(f"n_paths must be a positive int, got {n_paths!r}")
+    n_paths = checks.count(n_paths, "n_paths")
     if noise is not None and noise.n_paths != n_paths:
         raise ValueError(f"noise holds {noise.n_paths} paths but n_paths is {n_paths}")
     return int(n_paths)
@@ -366,13 +465,6 @@ def _initial_states(x0, start, stop) -> NDArray[np.float64]:
     if x0.ndim == 1:
         return np.repeat(x0[None, :], stop - start, axis=0)
     return x0[start:stop].copy()
-
-
-def _check_policy_output(u, k) -> NDArray[np.float64]:
-    arr = np.asarray(u, dtype=float)
-    if arr.ndim != 2 or arr.shape[0] != k:
-        raise ValueError(f"policy must return an array of shape ({k}, p), got shape {arr.shape}")
-    return arr
 
 
 def _check_save_at(save_at, n_steps) -> NDArray[np.int64]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._model import JumpDiffusion, PoissonJumps
+from .checks import finite, nonnegative
 
 __all__ = ["merton_jump_diffusion"]
 
@@ -31,6 +32,8 @@ def merton_jump_diffusion(
         One state, one Brownian motion, one Poisson process, diagonal noise (with the
         diffusion's derivative, for Milstein). ``E[x_T] = x_0 exp(aT + λT (E[Y] − 1))``.
     """
+    a, b, mu_j = finite(a, "a"), finite(b, "b"), finite(mu_j, "mu_j")
+    rate, sigma_j = nonnegative(rate, "rate"), nonnegative(sigma_j, "sigma_j")
     jumps = PoissonJumps(
         [rate],
         lambda t, x, y: x[:, :, None] * (y[:, None, :] - 1.0),

@@ -1,9 +1,10 @@
 """fepg's files: tagged ``.npz`` archives, written atomically and read without pickle.
 
-Every writer of fepg (:meth:`fepg.sde.Paths.save`, training checkpoints) goes through
-:func:`write_npz`, which writes to a temporary file in the destination's folder and
-renames it over the destination (``os.replace``): an interrupted save leaves the old
-file, or none, never a partial one. Each archive carries a ``format`` entry
+Every writer of fepg (:meth:`fepg.sde.Paths.save`, training checkpoints, the command
+line's plots and JSON) goes through :func:`atomic_file` (:func:`write_npz` for
+archives), which writes to a temporary file in the destination's folder and renames it
+over the destination (``os.replace``): an interrupted save leaves the old file, or none,
+never a partial one. Each archive carries a ``format`` entry
 ``"fepg/<kind>/<version>"``; :func:`read_npz` checks it, so a file of another kind (or
 not of fepg at all) is refused by name. Every problem with a file's contents is one
 error type, :class:`FileFormatError`, whose message names the file.
@@ -17,12 +18,14 @@ import contextlib
 import os
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from os import PathLike
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
-__all__ = ["FORMAT_VERSION", "FileFormatError", "npz_path", "read_npz", "write_npz"]
+__all__ = ["FORMAT_VERSION", "FileFormatError", "atomic_file", "npz_path", "read_npz", "write_npz"]
 
 FORMAT_VERSION = 1
 """Version of the archive layout written by this fepg."""
@@ -45,6 +48,58 @@ def npz_path(file: str | PathLike) -> Path:
     """
     path = Path(file)
     return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+
+@contextlib.contextmanager
+def atomic_file(file: str | PathLike) -> Iterator[BinaryIO]:
+    """A binary file to write that replaces ``file`` only once it is complete.
+
+    The bytes go to a temporary file in ``file``'s folder, which is flushed, synced and
+    renamed over ``file`` (``os.replace``) when the ``with`` block ends normally. If the
+    block raises (or the process is killed), ``file`` is untouched and the temporary
+    file is removed (left behind only by a kill).
+
+    Parameters
+    ----------
+    file : str or path-like
+        Destination, used as given.
+
+    Yields
+    ------
+    file object
+        Opened for writing bytes.
+
+    Raises
+    ------
+    OSError
+        The folder does not exist or cannot be written (the message names ``file``).
+    """
+    path = Path(file)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write {path}: {exc.strerror}") from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, _file_mode())  # mkstemp makes it private; give it the usual mode
+        try:
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise OSError(exc.errno, f"cannot write {path}: {exc.strerror}") from None
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def _file_mode() -> int:
+    """The mode ``open()`` would give a new file: 0o666 less the umask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def _tag(kind: str) -> str:
@@ -79,17 +134,8 @@ def write_npz(file: str | PathLike, arrays: dict[str, np.ndarray], *, kind: str)
     for name, value in arrays.items():
         if np.asarray(value).dtype == object:
             raise ValueError(f"{path}: entry {name!r} is an object array, which needs pickle")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, format=np.array(_tag(kind)), **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+    with atomic_file(path) as fh:
+        np.savez(fh, format=np.array(_tag(kind)), **arrays)
     return path
 
 

@@ -180,5 +180,11 @@ def event_jumps(
     if jumps.marks is not None:
         marks = np.full((rows.size, jumps.q), np.nan)
         marks[np.arange(rows.size), counters] = events.mark[rows]
-    h = jumps.jump_sizes(t, states, marks)
+    h = np.asarray(jumps.jump_sizes(t, states, marks))
+    expected = (rows.size, states.shape[1], jumps.q)
+    if h.shape != expected:  # O(1): the amplitude sees a new number of rows every step
+        raise ValueError(
+            f"{model.name} jump amplitude must return an array of shape {expected} for the "
+            f"{rows.size} events of a step (E, n, q), got shape {h.shape}"
+        )
     return h[np.arange(rows.size), :, counters]
