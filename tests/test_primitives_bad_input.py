@@ -218,12 +218,12 @@ def test_limit_cycle_fit_bad_frequency(frequency):
 
 
 def test_point_fit_negative_regularization():
-    with pytest.raises(ValueError, match=r"regularization must be >= 0"):
+    with pytest.raises(ValueError, match=r"regularization must be finite and >= 0"):
         PointAttractor(5).fit(T, Y, regularization=-1.0)
 
 
 def test_limit_cycle_fit_negative_regularization():
-    with pytest.raises(ValueError, match=r"regularization must be >= 0"):
+    with pytest.raises(ValueError, match=r"regularization must be finite and >= 0"):
         LimitCycle(5).fit(T, np.cos(2 * np.pi * T), 1.0, regularization=-1.0)
 
 

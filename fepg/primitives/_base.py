@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import JumpDiffusion, Paths, simulate
-from fepg.sde.checks import count, positive
+from fepg.sde.checks import count, nonnegative, positive, time_grid
 
 __all__ = ["MovementPrimitive", "demonstration"]
 
@@ -175,7 +175,8 @@ class MovementPrimitive(JumpDiffusion):
     @exploration.setter
     def exploration(self, value: float | ArrayLike | None) -> None:
         p = self.n_params
-        if value is None or (np.ndim(value) == 0 and float(value) == 0.0):
+        zero = np.ndim(value) == 0 and not isinstance(value, (bool, str, np.bool_)) and value == 0
+        if value is None or zero:
             self._chol = None
         elif np.ndim(value) == 0:
             self._chol = np.eye(p) * positive(value, "exploration")
@@ -249,9 +250,18 @@ class MovementPrimitive(JumpDiffusion):
             self._linear = (np.ascontiguousarray(a.T), b, canon is not None)
         return self._linear
 
+    def _states(self, x: NDArray[np.float64], name: str = "x") -> NDArray[np.float64]:
+        """x checked in O(1) to be a batch of this primitive's states (K, n)."""
+        if not isinstance(x, np.ndarray) or x.ndim != 2 or x.shape[1] != self.n_state:
+            raise ValueError(
+                f"{name} must be a batch of {self.name} states of shape (K, {self.n_state}), "
+                f"got shape {np.shape(x)}"
+            )
+        return x
+
     def F(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Passive drift (θ = 0), shape (K, n), for states x of shape (K, n)."""
-        return self._affine_drift(x, None)
+        return self._affine_drift(self._states(x), None)
 
     def _affine_drift(self, x, extra_bias) -> NDArray[np.float64]:
         """x Aᵀ + b (+ extra_bias), with the canonical rows filled in when nonlinear."""
@@ -265,7 +275,7 @@ class MovementPrimitive(JumpDiffusion):
 
     def G(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """∂drift/∂θ, shape (K, n, P): row z_d holds a_d Φ / τ in the columns of θ_d."""
-        k = x.shape[0]
+        k = self._states(x).shape[0]
         phi = self.features(x[:, : self.n_canonical]) / self._tau
         out = np.zeros((k, self.n_state, self.n_dofs, self.n_basis))
         scale = self.forcing_scale()
@@ -300,11 +310,17 @@ class MovementPrimitive(JumpDiffusion):
     def noise_matrix(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """C = G L, shape (K, n, P) (shape (n, 0): no noise, without exploration)."""
         if self._chol is None:
+            self._states(x)
             return np.zeros((self.n_state, 0))
         return self.G(x) @ self._chol
 
     def forcing(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """f_d = a_d Φᵀ θ_d, shape (K, D), for states (or canonical states) x, shape (K, ≥ c)."""
+        if np.ndim(x) != 2 or np.shape(x)[1] < self.n_canonical:
+            raise ValueError(
+                f"x must have shape (K, >= {self.n_canonical}) (states or canonical states), "
+                f"got shape {np.shape(x)}"
+            )
         phi = self.features(x[:, : self.n_canonical])
         return (phi @ self._theta.T) * self.forcing_scale()
 
@@ -364,6 +380,7 @@ class MovementPrimitive(JumpDiffusion):
         key = (t.tobytes(), self._canonical_key())
         cache = getattr(self, "_phase_cache", None)
         if cache is None or cache[0] != key:
+            t = time_grid(t, "t")  # a new grid: checked once, when it is cached
             canonical = self.canonical_trajectory(t)
             cache = (key, canonical, self.features(canonical))
             self._phase_cache = cache
@@ -434,13 +451,22 @@ class MovementPrimitive(JumpDiffusion):
         """
         return simulate(self, self.reset(), t, n_paths, seed=seed, method=method, **kwargs)
 
+    def _paths_x(self, paths: Paths) -> NDArray[np.float64]:
+        x = getattr(paths, "x", None)
+        if np.ndim(x) != 3 or np.shape(x)[2] != self.n_state:
+            raise ValueError(
+                f"paths must hold states of {self.name} (K, S, {self.n_state}), got paths.x of "
+                f"shape {np.shape(x)}"
+            )
+        return x
+
     def positions(self, paths: Paths) -> NDArray[np.float64]:
         """y of every path, shape (K, S, D)."""
-        return paths.x[:, :, self.y_index]
+        return self._paths_x(paths)[:, :, self.y_index]
 
     def velocities(self, paths: Paths) -> NDArray[np.float64]:
         """ẏ = z / τ of every path, shape (K, S, D)."""
-        return paths.x[:, :, self.z_index] / self._tau
+        return self._paths_x(paths)[:, :, self.z_index] / self._tau
 
     # -- imitation --------------------------------------------------------------------
     def _fit_forcing(
@@ -480,8 +506,7 @@ def demonstration(
 
     Returns t (T,), y, ẏ, ÿ of shape (T, D).
     """
-    if not np.isfinite(regularization) or regularization < 0:
-        raise ValueError(f"regularization must be >= 0, got {regularization!r}")
+    nonnegative(regularization, "regularization")
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     if t.ndim != 1 or t.size < 3:

@@ -9,15 +9,31 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from fepg.sde.checks import count
+from fepg.sde.checks import count, positive
 
 __all__ = ["gaussian_basis", "gaussian_features", "von_mises_basis", "von_mises_features"]
 
 
-def _check_basis_args(n_basis: int, overlap: float) -> None:
+def _check_basis_args(n_basis: int, overlap: float) -> float:
     count(n_basis, "n_basis")
-    if not 0.0 < overlap < 1.0:
+    try:
+        value = positive(overlap, "overlap")
+    except ValueError:
+        value = None
+    if value is None or value >= 1.0:
         raise ValueError(f"overlap must lie in (0, 1), got {overlap!r}")
+    return value
+
+
+def _check_features_args(x, centres, widths, name: str) -> None:
+    """O(1) shape checks of the batched feature functions (they run in every drift)."""
+    if np.ndim(x) != 1:
+        raise ValueError(f"{name} must have shape (K,), one phase per path, got {np.shape(x)}")
+    if np.ndim(centres) != 1 or np.shape(widths) != np.shape(centres):
+        raise ValueError(
+            f"centres and widths must have the same shape (B,), got {np.shape(centres)} and "
+            f"{np.shape(widths)}"
+        )
 
 
 def gaussian_basis(
@@ -44,7 +60,8 @@ def gaussian_basis(
     -------
     centres, widths : ndarray, shape (B,)
     """
-    _check_basis_args(n_basis, overlap)
+    overlap = _check_basis_args(n_basis, overlap)
+    alpha = positive(alpha, "alpha")
     if n_basis == 1:
         return np.ones(1), np.ones(1)
     centres = np.exp(-alpha * np.linspace(0.0, 1.0, n_basis))
@@ -73,6 +90,7 @@ def gaussian_features(
     ndarray, shape (K, B)
         ``exp(-h_i (x - c_i)² / 2)`` normalised over i.
     """
+    _check_features_args(x, centres, widths, "x")
     log_k = -0.5 * widths * (x[:, None] - centres) ** 2
     return _softmax(log_k)
 
@@ -96,7 +114,7 @@ def von_mises_basis(
     -------
     centres, widths : ndarray, shape (B,)
     """
-    _check_basis_args(n_basis, overlap)
+    overlap = _check_basis_args(n_basis, overlap)
     centres = 2.0 * np.pi * np.arange(n_basis) / n_basis
     width = np.log(overlap) / (np.cos(np.pi / n_basis) - 1.0)
     return centres, np.full(n_basis, width)
@@ -121,6 +139,7 @@ def von_mises_features(
     ndarray, shape (K, B)
         ``exp(h_i (cos(phi - c_i) - 1))`` normalised over i.
     """
+    _check_features_args(phi, centres, widths, "phi")
     return _softmax(widths * (np.cos(phi[:, None] - centres) - 1.0))
 
 
