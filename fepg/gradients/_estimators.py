@@ -65,9 +65,16 @@ class GradientEstimate:
     weights: NDArray[np.float64]
 
 
+def _floats(value, name: str) -> NDArray[np.float64]:
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of floats, got {value!r:.60}") from None
+
+
 def _check_batch(cost, score, cost_grad):
-    cost = np.asarray(cost, dtype=float)
-    score = np.asarray(score, dtype=float)
+    cost = _floats(cost, "cost")
+    score = _floats(score, "score")
     if cost.ndim != 1 or cost.size < 2:
         raise ValueError(f"cost must have shape (K,) with K >= 2, got shape {cost.shape}")
     k = cost.size
@@ -81,7 +88,7 @@ def _check_batch(cost, score, cost_grad):
     if cost_grad is None:
         cost_grad = np.zeros_like(score)
     else:
-        cost_grad = np.asarray(cost_grad, dtype=float)
+        cost_grad = _floats(cost_grad, "cost_grad")
         if cost_grad.shape != score.shape:
             raise ValueError(
                 f"cost_grad must have the shape of score {score.shape}, got {cost_grad.shape}"
@@ -195,9 +202,7 @@ class FreeEnergy:
     rho_scale: Literal["fixed", "range"] = "fixed"
 
     def __post_init__(self) -> None:
-        number = isinstance(self.rho, (int, float, np.floating, np.integer))
-        if isinstance(self.rho, bool) or not number or not np.isfinite(self.rho) or self.rho <= 0:
-            raise ValueError(f"rho must be finite and > 0, got {self.rho!r}")
+        positive(self.rho, "rho")
         if self.risk not in ("seeking", "averse"):
             raise ValueError(f"risk must be 'seeking' or 'averse', got {self.risk!r}")
         if self.rho_scale not in ("fixed", "range"):
@@ -337,7 +342,7 @@ def parameter_noise_score(noise: ArrayLike, sigma: float) -> NDArray[np.float64]
     ndarray, shape (K, P)
         ε flattened per row (P = the size of one ε_i), divided by σ.
     """
-    eps = np.asarray(noise, dtype=float)
+    eps = _floats(noise, "noise")
     if eps.ndim < 2:
         raise ValueError(
             f"noise must have shape (K, ...) with one row per episode, got {eps.shape}"

@@ -42,6 +42,8 @@ class SingularMeasureError(ValueError):
 
 def _resolve_jacobian(model: JumpDiffusion, jacobian: ThetaJacobian | None) -> ThetaJacobian:
     """The θ-Jacobian of the drift: the user's, else the model's declared ``theta_jacobian``."""
+    if not isinstance(model, JumpDiffusion):
+        raise TypeError(f"model must be a JumpDiffusion, got {type(model).__name__}")
     if jacobian is not None:
         if not callable(jacobian):
             raise TypeError(f"jacobian must be callable (t, x, u) -> (K, n, P), got {jacobian!r}")
@@ -73,6 +75,7 @@ def _step_score(
     *,
     check: bool = True,
     constant: tuple[NDArray, NDArray] | None = None,
+    first: bool = False,
 ) -> NDArray[np.float64]:
     """Score increment (C⁺ J_θF)ᵀ Δw of one step, shape (K, P).
 
@@ -89,11 +92,15 @@ def _step_score(
         Verify that J_θF lies in the range of C (raises SingularMeasureError).
     constant : (C, C⁺), optional
         Precomputed constant noise matrix and pseudo-inverse (additive noise).
+    first : bool
+        The first step of a run: also check the Jacobian finite (once per run).
     """
     jac = np.asarray(jacobian(t, x, u), dtype=float)
     k, n = x.shape
     if jac.ndim != 3 or jac.shape[:2] != (k, n):
         raise ValueError(f"jacobian must return shape ({k}, {n}, P), got {jac.shape}")
+    if first and not np.all(np.isfinite(jac)):
+        raise ValueError(f"jacobian (J_θF of {model.name}) returned NaN or inf at t = {t:.6g}")
     if constant is not None:
         c, c_pinv = constant
     else:
@@ -156,6 +163,11 @@ def girsanov_score(
     Radon–Nikodym derivative is 1, so the same score applies to jump diffusions
     (free-energy paper, Section V).
     """
+    jac = _resolve_jacobian(model, jacobian)
+    if not isinstance(paths, Paths):
+        raise TypeError(
+            f"paths must be a Paths (from fepg.sde.simulate), got {type(paths).__name__}"
+        )
     if paths.noise is None:
         raise ValueError("paths must carry recorded noise (simulate with record_noise=True)")
     if paths.method != "euler":
@@ -175,22 +187,54 @@ def girsanov_score(
     stop = n_steps if until is None else int(until)
     if not 0 <= stop <= n_steps:
         raise ValueError(f"until must lie in [0, {n_steps}], got {until!r}")
-    jac = _resolve_jacobian(model, jacobian)
+    n_params = _check_paths_fit(model, jac, paths)
     constant = _constant_pinv(model)
     increments = []
     for k in range(stop):
         u = None if paths.u is None else paths.u[:, k]
         increments.append(
             _step_score(
-                model, jac, paths.grid[k], paths.x[:, k], u, paths.dW[:, k], constant=constant
+                model, jac, paths.grid[k], paths.x[:, k], u, paths.dW[:, k],
+                constant=constant, first=k == 0,
             )
-        )
+        )  # fmt: skip
     if not increments:
-        u0 = None if paths.u is None else paths.u[:, 0]
-        p = np.asarray(jac(paths.grid[0], paths.x[:, 0], u0)).shape[2]
-        increments = [np.zeros((paths.n_paths, p))]
+        increments = [np.zeros((paths.n_paths, n_params))]
     out = np.stack(increments, axis=1)
+    if not np.all(np.isfinite(out)):
+        raise ValueError(
+            f"the Girsanov score of {model.name} is NaN or inf: jacobian (J_θF) or the noise "
+            "matrix C returned NaN or inf along the paths"
+        )
     return out if per_step else out.sum(axis=1)
+
+
+def _check_paths_fit(model: JumpDiffusion, jac: ThetaJacobian, paths: Paths) -> int:
+    """Refuse paths of another model, naming both; return the number of parameters P.
+
+    The Jacobian and the model's coefficients are evaluated once, on the first states.
+    """
+    x0 = paths.x[:, 0]
+    u0 = None if paths.u is None else paths.u[:, 0]
+    n, m, q = x0.shape[1], paths.dW.shape[2], paths.dN.shape[2]
+    p = 0 if u0 is None else u0.shape[1]
+    held = (
+        f"paths with n = {n} states, m = {m} Brownian motions, p = {p} controls, q = {q} counters"
+    )
+    try:
+        j0 = jac(paths.grid[0], x0, u0)
+        dims = model.probe(paths.grid[0], x0, u0 if model.takes_control else None)
+    except (ValueError, TypeError, IndexError) as exc:
+        raise ValueError(f"{held} do not fit the model {model.name}: {exc}") from None
+    j0 = np.asarray(j0, dtype=float)
+    if j0.ndim != 3 or j0.shape[:2] != x0.shape:
+        raise ValueError(f"jacobian must return shape ({x0.shape[0]}, {n}, P), got {j0.shape}")
+    if (dims.m, dims.q) != (m, q):
+        raise ValueError(
+            f"{held} do not fit the model {model.name}, which has m = {dims.m} Brownian motions "
+            f"and q = {dims.q} counters: were the paths simulated with another model?"
+        )
+    return j0.shape[2]
 
 
 def score_accumulator(
@@ -226,7 +270,9 @@ def score_accumulator(
     constant = _constant_pinv(model)
 
     def accumulate(step: Step) -> NDArray[np.float64]:
-        return _step_score(model, jac, step.t, step.x, step.u, step.dW, constant=constant)
+        return _step_score(
+            model, jac, step.t, step.x, step.u, step.dW, constant=constant, first=step.k == 0
+        )
 
     return accumulate
 
@@ -246,7 +292,14 @@ def linear_policy_jacobian(
     """
 
     def jacobian(t, x, u):
-        return np.asarray(control_jacobian(t, x, u)) @ np.asarray(features(t, x))
+        b = np.asarray(control_jacobian(t, x, u), dtype=float)
+        phi = np.asarray(features(t, x), dtype=float)
+        k, n = x.shape
+        if b.ndim != 3 or b.shape[:2] != (k, n):  # O(1) checks: called on every step
+            raise ValueError(f"control_jacobian must return shape ({k}, {n}, p), got {b.shape}")
+        if phi.ndim != 3 or phi.shape[:2] != (k, b.shape[2]):
+            raise ValueError(f"features must return shape ({k}, {b.shape[2]}, P), got {phi.shape}")
+        return b @ phi
 
     return jacobian
 

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fepg.sde.checks import positive
+
 from ._signed import check_sign_matrix
 
 __all__ = ["SignValidation", "dominant_sign_matrix", "validate_sign_matrix"]
@@ -69,6 +71,8 @@ def _jacobian_stack(jacobians: ArrayLike) -> NDArray[np.float64]:
         raise ValueError(
             f"jacobians must have shape (T, H, n, m) (from multi_step_jacobians), got {j.shape}"
         )
+    if not np.any(np.all(np.isfinite(j), axis=(-2, -1))):
+        raise ValueError("jacobians has no finite (t, h) entry")
     return j
 
 
@@ -104,9 +108,8 @@ def validate_sign_matrix(
     j = _jacobian_stack(jacobians)
     n, m = j.shape[-2:]
     s = check_sign_matrix(sign, n, m)
+    min_scale = positive(min_scale, "min_scale")
     valid = np.all(np.isfinite(j), axis=(-2, -1))  # (T, H)
-    if not np.any(valid):
-        raise ValueError("jacobians has no finite (t, h) entry")
     jz = np.where(valid[..., None, None], j, 0.0)
     proj = np.einsum("thij,ij->thi", jz, s)  # J_i · S_i
     if per_horizon:

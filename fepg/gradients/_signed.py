@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import boolean_mask, count, weight_matrix
+from fepg.sde.checks import boolean_mask, count, finite_array, weight_matrix
 
 from ._estimators import GradientEstimate
 
@@ -208,14 +208,12 @@ def policy_gradient(
     -------
     ndarray, shape (d, m)
     """
-    phi = np.asarray(features, dtype=float)
-    g = np.asarray(control_grads, dtype=float)
+    phi = finite_array(features, "features")
+    g = finite_array(control_grads, "control_grads")
     if phi.ndim != 2:
         raise ValueError(f"features must have shape (T, d), got shape {phi.shape}")
     if g.ndim != 2 or g.shape[0] != phi.shape[0]:
         raise ValueError(f"control_grads must have shape ({phi.shape[0]}, m), got {g.shape}")
-    if not np.all(np.isfinite(phi)):
-        raise ValueError("features contains NaN or inf")
     out = phi.T @ g / count(horizon, "horizon")
     return _apply_mask(out, boolean_mask(mask, out.shape))
 
@@ -229,8 +227,8 @@ def step_costs(
     ----------
     states : array_like, shape (T, n)
     controls : array_like, shape (T, m)
-    targets : array_like, shape (T, n)
-        The reference s*_t.
+    targets : array_like, shape (T, n) or (n,)
+        The reference s*_t (one state: the same target at every step).
     Q : array_like, shape (n, n) or (n,)
     R : array_like, shape (m, m) or (m,)
 
@@ -238,11 +236,21 @@ def step_costs(
     -------
     ndarray, shape (T,)
     """
-    s = np.atleast_2d(np.asarray(states, dtype=float))
-    u = np.atleast_2d(np.asarray(controls, dtype=float))
+    s = np.atleast_2d(finite_array(states, "states"))
+    u = np.atleast_2d(finite_array(controls, "controls"))
+    ref = np.atleast_2d(finite_array(targets, "targets"))
+    if s.ndim != 2:
+        raise ValueError(f"states must have shape (T, n), got shape {s.shape}")
+    if u.ndim != 2 or u.shape[0] != s.shape[0]:
+        raise ValueError(f"controls must have shape ({s.shape[0]}, m) like states, got {u.shape}")
+    if ref.shape not in (s.shape, (1, s.shape[1])):
+        raise ValueError(
+            f"targets must have the shape of states {s.shape} (or be one state "
+            f"({s.shape[1]},)), got {ref.shape}"
+        )
     q = weight_matrix(Q, s.shape[1], "Q")
     r = weight_matrix(R, u.shape[1], "R")
-    return _step_costs(s, u, np.atleast_2d(np.asarray(targets, dtype=float)), q, r)
+    return _step_costs(s, u, ref, q, r)
 
 
 def _step_costs(s, u, ref, q, r):
@@ -253,7 +261,11 @@ def _step_costs(s, u, ref, q, r):
 def _weights(mat: ArrayLike, name: str) -> NDArray[np.float64]:
     """Q or R given as a square matrix or its diagonal, as a checked square matrix."""
     a = np.asarray(mat, dtype=float)
-    return weight_matrix(a, a.shape[0] if a.ndim >= 1 else 0, name)
+    if a.ndim not in (1, 2):
+        raise ValueError(
+            f"{name} must be a matrix (n, n) or its diagonal (n,), got shape {a.shape}"
+        )
+    return weight_matrix(a, a.shape[0], name)
 
 
 class _WindowEstimator:
@@ -285,7 +297,7 @@ class _WindowEstimator:
                 f"states (T+1, {s.shape[1]}) and controls (T, {u.shape[1]}) do not match Q "
                 f"{self.Q.shape} and R {self.R.shape}"
             )
-        phi = np.asarray(features, dtype=float)
+        phi = finite_array(features, "features")
         if phi.ndim != 2 or phi.shape[0] != u.shape[0]:
             raise ValueError(f"features must have shape ({u.shape[0]}, d), got shape {phi.shape}")
         g = _control_gradients(s, u, ref, sens, self.Q, self.R, self.horizon)
