@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import positive
+from fepg.sde.checks import nonnegative, positive
 
 from ._batch import Batched, as_batch, nonnegative_vector
 from ._discrete import INTEGRATORS, DiscreteSystem
@@ -78,8 +78,7 @@ class ArmParameters:
             nonnegative_vector(getattr(self, name), 2, name)
             if np.shape(getattr(self, name)) != (2,):
                 raise ValueError(f"{name} must hold two values, got {getattr(self, name)!r}")
-        if not np.isfinite(self.gravity) or self.gravity < 0:
-            raise ValueError(f"gravity must be finite and >= 0, got {self.gravity!r}")
+        nonnegative(self.gravity, "gravity")
 
 
 def _dynamics(p: ArmParameters, q, v):

@@ -95,6 +95,10 @@ class CarParameters:
         sigma = np.asarray(self.noise, dtype=float)
         if sigma.shape != (3,) or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
             raise ValueError(f"noise must be three finite values >= 0, got {self.noise!r}")
+        for name in ("throttle_range", "steering_range"):
+            lo_hi = np.asarray(getattr(self, name), dtype=float)
+            if lo_hi.shape != (2,) or not np.all(np.isfinite(lo_hi)) or lo_hi[0] >= lo_hi[1]:
+                raise ValueError(f"{name} must be finite (lo, hi) with lo < hi, got {lo_hi}")
 
 
 def _rot(a):

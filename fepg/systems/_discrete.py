@@ -98,6 +98,8 @@ class DiscreteSystem:
     def _times(self, t: ArrayLike, k: int, name: str = "t") -> NDArray[np.float64]:
         arr = np.asarray(t, dtype=float)
         if arr.ndim == 0:
+            if not np.isfinite(arr):
+                raise ValueError(f"{name} must be finite, got {float(arr)!r}")
             return np.full(k, float(arr))
         if arr.shape != (k,):
             raise ValueError(f"{name} must be a float or have shape ({k},), got shape {arr.shape}")
@@ -207,6 +209,8 @@ class DiscreteSystem:
         steps = self.dt * np.arange(n_steps)
         if per_path:
             t0_arr = self._times(t0_arr, k, "t0")
+        elif not np.isfinite(t0_arr):
+            raise ValueError(f"t0 must be finite, got {float(t0_arr)!r}")
         if self.n_params == 0:
             rho_cols = np.zeros((n_steps, 0))
         elif per_path:  # one time grid per path: (K T, n_params), path-major like the controls

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import count
+from fepg.sde.checks import count, finite_array
 
 __all__ = ["multi_step_jacobians"]
 
@@ -54,8 +54,8 @@ def multi_step_jacobians(
     >>> multi_step_jacobians(A, B, 2)[0, :, 0, 0]
     array([1., 2.])
     """
-    a = np.asarray(A, dtype=float)
-    b = np.asarray(B, dtype=float)
+    a = finite_array(A, "A")
+    b = finite_array(B, "B")
     if a.ndim < 3 or a.shape[-1] != a.shape[-2]:
         raise ValueError(f"A must have shape (..., T, n, n), got shape {a.shape}")
     if b.ndim != a.ndim or b.shape[:-1] != a.shape[:-1]:

@@ -47,7 +47,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import count, nonnegative, positive
+from fepg.sde.checks import count, finite, nonnegative, positive
+from fepg.sde.checks import seed as check_seed
 
 __all__ = ["JUMP_FLIPPED", "JUMP_SHORT", "JUMP_STATE_NAMES", "JUMP_SUCCESS", "JumpToy"]
 
@@ -61,8 +62,16 @@ JUMP_FLIPPED: int = 1
 JUMP_STATE_NAMES: tuple[str, ...] = ("pitch", "com_offset", "velocity", "step_height")
 
 
+def _actions(u: ArrayLike, n: int) -> NDArray[np.float64]:
+    """u as (N,): a scalar for every state, or one action per state."""
+    arr = np.asarray(u, dtype=float)
+    if arr.ndim > 1 or (arr.ndim == 1 and arr.shape[0] != n):
+        raise ValueError(f"u must be a float or have shape ({n},), one per state, got {arr.shape}")
+    return np.broadcast_to(arr, (n,))
+
+
 def _gen(seed: int | np.random.Generator | None) -> np.random.Generator:
-    return np.random.default_rng(seed)
+    return np.random.default_rng(check_seed(seed))
 
 
 @dataclass(frozen=True)
@@ -108,11 +117,12 @@ class JumpToy:
         for name in ("gyration", "push_rate", "reach", "clearance", "flip_pitch", "gravity"):
             positive(getattr(self, name), name)
         nonnegative(self.u_noise, "u_noise")
-        if not np.isfinite(self.x_min):
-            raise ValueError(f"x_min must be finite, got {self.x_min!r}")
+        finite(self.x_min, "x_min")
         for name in ("pitch_range", "com_range", "velocity_range", "height_range"):
-            lo, hi = getattr(self, name)
-            if not (np.isfinite(lo) and np.isfinite(hi) and lo <= hi):
+            if np.shape(getattr(self, name)) != (2,):
+                raise ValueError(f"{name} must be (lo, hi), got {getattr(self, name)!r}")
+            lo, hi = (finite(v, name) for v in getattr(self, name))
+            if not lo <= hi:
                 raise ValueError(f"{name} must be finite (lo, hi) with lo <= hi, got {(lo, hi)}")
         if self.height_range[1] + self.clearance >= self.reach:
             raise ValueError("the highest step plus clearance must be below the reach")
@@ -189,7 +199,7 @@ class JumpToy:
             Peak pitch (rad), ``inf`` where nothing stops the rotation.
         """
         sb, single = self.check_states(s)
-        ub = np.broadcast_to(np.asarray(u, dtype=float), (sb.shape[0],))
+        ub = _actions(u, sb.shape[0])
         if not np.all(np.isfinite(ub)):
             raise ValueError("u contains NaN or inf")
         x = sb[:, 1] + ub
@@ -224,7 +234,7 @@ class JumpToy:
             is below ``h + clearance``, else :data:`JUMP_SUCCESS` (0).
         """
         sb, single = self.check_states(s)
-        ub = np.broadcast_to(np.asarray(u, dtype=float), (sb.shape[0],)).copy()
+        ub = _actions(u, sb.shape[0]).copy()
         if self.u_noise > 0:
             ub += self.u_noise * _gen(seed).standard_normal(ub.shape)
         pitch = self.peak_pitch(sb, ub)

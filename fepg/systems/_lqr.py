@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import count, weight_matrix
+from fepg.sde.checks import count, finite, finite_array, nonnegative, weight_matrix
 
 __all__ = ["IterativeLQR", "TrackingLQR", "iterative_lqr", "riccati_gains", "tracking_lqr"]
 
@@ -68,8 +68,8 @@ def riccati_gains(
     P : ndarray, shape (T+1, n, n)
         Cost-to-go matrices.
     """
-    a = np.asarray(A, dtype=float)
-    b = np.asarray(B, dtype=float)
+    a = finite_array(A, "A")
+    b = finite_array(B, "B")
     if a.ndim != 3 or a.shape[1] != a.shape[2]:
         raise ValueError(f"A must have shape (T, n, n), got shape {a.shape}")
     n_steps, n = a.shape[:2]
@@ -131,11 +131,14 @@ class TrackingLQR:
         -------
         ndarray, shape (m,) or (K, m)
         """
-        k = round((t - self.t0) / self.dt)
+        k = round((finite(t, "t") - self.t0) / self.dt)
         if not 0 <= k < self.n_steps:
             raise IndexError(
                 f"t = {t} is step {k}, outside the controller's horizon 0 .. {self.n_steps - 1}"
             )
+        n = self.states.shape[1]
+        if np.shape(s)[-1:] != (n,) or np.ndim(s) > 2:
+            raise ValueError(f"s must have shape ({n},) or (K, {n}), got shape {np.shape(s)}")
         e = np.asarray(s, dtype=float) - self.states[k]
         return self.feedforward[k] - e @ self.gains[k].T
 
@@ -169,8 +172,9 @@ def tracking_lqr(
     -------
     TrackingLQR
     """
-    ref = np.asarray(states, dtype=float)
-    ff = np.asarray(feedforward, dtype=float)
+    ref = finite_array(states, "states")
+    ff = finite_array(feedforward, "feedforward")
+    t0 = finite(t0, "t0")
     if ref.ndim != 2 or ref.shape[0] < 2:
         raise ValueError(f"states must have shape (T+1, n), got shape {ref.shape}")
     if ff.ndim != 2 or ff.shape[0] != ref.shape[0] - 1:
@@ -264,15 +268,15 @@ def iterative_lqr(
     FloatingPointError
         If the initial rollout is not finite.
     """
-    ref = np.asarray(targets, dtype=float)
-    u_bar = np.array(controls, dtype=float)
+    ref = finite_array(targets, "targets")
+    u_bar = finite_array(controls, "controls")
     n = system.n_states
     if ref.ndim != 2 or ref.shape[1] != n or ref.shape[0] < 2:
         raise ValueError(f"targets must have shape (T+1, {n}), got shape {ref.shape}")
     n_steps, m = ref.shape[0] - 1, system.n_controls
     if u_bar.shape != (n_steps, m):
         raise ValueError(f"controls must have shape ({n_steps}, {m}), got shape {u_bar.shape}")
-    u_r = u_bar.copy() if u_ref is None else np.asarray(u_ref, dtype=float)
+    u_r = u_bar.copy() if u_ref is None else finite_array(u_ref, "u_ref")
     if u_r.shape != (n_steps, m):
         raise ValueError(f"u_ref must have shape ({n_steps}, {m}), got shape {u_r.shape}")
     x0 = np.asarray(s0, dtype=float)
@@ -281,6 +285,7 @@ def iterative_lqr(
     q, r = weight_matrix(Q, n, "Q"), _control_weight(R, m)
     q_final = q if Q_final is None else weight_matrix(Q_final, n, "Q_final")
     count(n_iter, "n_iter")
+    tol, t0 = nonnegative(tol, "tol"), finite(t0, "t0")
     steps = np.array([1.0, 0.5, 0.25, 0.1, 1 / 30])
     times = t0 + system.dt * np.arange(n_steps)
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import positive
+from fepg.sde.checks import finite, positive
 
 from ._arm import TwoLinkArm
 
@@ -52,8 +52,11 @@ class LissajousPath:
     def __post_init__(self) -> None:
         positive(self.period, "period")
         for name in ("center", "amplitudes", "frequencies", "phases"):
-            if np.shape(getattr(self, name)) != (2,):
-                raise ValueError(f"{name} must hold two values, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if np.shape(value) != (2,) or any(isinstance(v, (bool, np.bool_)) for v in value):
+                raise ValueError(f"{name} must hold two numbers, got {value!r}")
+            for v in value:
+                finite(v, name)
         if any(int(f) != f or f < 1 for f in self.frequencies):
             raise ValueError(f"frequencies must be positive integers, got {self.frequencies!r}")
 

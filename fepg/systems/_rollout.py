@@ -17,7 +17,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import count, nonnegative
+from fepg.sde.checks import count, finite, nonnegative
+from fepg.sde.checks import seed as check_seed
 
 __all__ = ["Policy", "Trajectory", "closed_loop_rollout"]
 
@@ -89,9 +90,20 @@ def closed_loop_rollout(
     FloatingPointError
         When a control or a state becomes NaN or inf (the message names the step and time).
     """
-    rng = np.random.default_rng(seed)
+    for attr in ("step", "dt", "n_states", "n_controls", "n_noise"):
+        if not hasattr(system, attr):
+            raise TypeError(
+                f"system must be a DiscreteSystem (with step, dt, n_states, n_controls, "
+                f"n_noise), got {type(system).__name__} without {attr!r}"
+            )
+    if not callable(policy):
+        raise TypeError(f"policy must be callable (t, s) -> u, got {type(policy).__name__}")
+    if on_step is not None and not callable(on_step):
+        raise TypeError(f"on_step must be callable (k, trajectory), got {type(on_step).__name__}")
+    rng = np.random.default_rng(check_seed(seed))
     n_steps = count(n_steps, "n_steps")
     exploration = nonnegative(exploration, "exploration")
+    t0 = finite(t0, "t0")
     s = np.array(s0, dtype=float)
     n, m, q = system.n_states, system.n_controls, system.n_noise
     if s.shape[-1:] != (n,) or s.ndim > 2:
@@ -113,7 +125,14 @@ def closed_loop_rollout(
         else:
             xi = rng.standard_normal((*batch, q))
         xis[..., k, :] = xi
-        u = np.asarray(policy(t, states[..., k, :]), dtype=float)
+        u = policy(t, states[..., k, :])
+        try:
+            u = np.asarray(u, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"policy must return an array of shape {(*batch, m)}, got a "
+                f"{type(u).__name__} at t = {t}"
+            ) from None
         if u.shape != (*batch, m):
             raise ValueError(
                 f"policy must return shape {(*batch, m)}, got shape {u.shape} at t = {t}"

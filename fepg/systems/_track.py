@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
 
-from fepg.sde.checks import positive
+from fepg.sde.checks import nonnegative, positive
 
 __all__ = ["FigureEightTrack"]
 
@@ -59,7 +59,11 @@ class FigureEightTrack:
         n_knots: int = 256,
     ) -> None:
         self.size = positive(size, "size")
-        if not 0 <= asymmetry < 1:
+        try:
+            in_range = 0 <= nonnegative(asymmetry, "asymmetry") < 1
+        except ValueError:
+            in_range = False
+        if not in_range:
             raise ValueError(f"asymmetry must lie in [0, 1), got {asymmetry!r}")
         self.asymmetry = float(asymmetry)
         self.v_large, self.v_small = positive(v_large, "v_large"), positive(v_small, "v_small")
@@ -113,7 +117,10 @@ class FigureEightTrack:
             yaw rate ω = (Ẋ Ÿ − Ẏ Ẍ)/|ṗ|² [rad/s], acceleration [m/s²] and
             yaw acceleration ω̇ [rad/s²].
         """
-        tt = np.mod(np.atleast_1d(np.asarray(t, dtype=float)), self.period)
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        if not np.all(np.isfinite(tt)):
+            raise ValueError("t contains NaN or inf")
+        tt = np.mod(tt, self.period)
         p = self.spline(tt)
         v, a, j = (d(tt) for d in self._d)
         num = v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]
