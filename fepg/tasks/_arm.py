@@ -8,7 +8,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import positive
+from fepg.sde.checks import nonnegative, positive
 from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
 
 from ._tracking import TrackingTask
@@ -90,6 +90,8 @@ class ArmFeatures:
             arr = np.asarray(getattr(self, name), dtype=float)
             if arr.ndim != 2 or arr.shape[1] != 2 or arr.shape[0] < 2:
                 raise ValueError(f"{name} must have shape (N, 2) with N >= 2, got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} contains NaN or inf")
             object.__setattr__(self, name, arr)
         if not (self.q.shape == self.qd.shape == self.qdd.shape):
             raise ValueError("q, qd and qdd must have the same shape")
@@ -170,7 +172,14 @@ class ArmFeatures:
             raise ValueError(f"s must have shape (4,) or (K, 4), got shape {sb.shape}")
         single = sb.ndim == 1
         sb = np.atleast_2d(sb)
-        tt = np.broadcast_to(np.asarray(t, dtype=float), (sb.shape[0],))
+        tt = np.asarray(t, dtype=float)
+        if tt.ndim > 1 or (tt.ndim == 1 and tt.shape[0] != sb.shape[0]):
+            raise ValueError(
+                f"t must be a float or have shape ({sb.shape[0]},) to match s, got shape {tt.shape}"
+            )
+        if not np.all(np.isfinite(tt)):
+            raise ValueError("t contains NaN or inf")
+        tt = np.broadcast_to(tt, (sb.shape[0],))
         k = self.index(tt)
         out = np.concatenate(
             [
@@ -270,6 +279,11 @@ def arm_tracking(
         raise ValueError(f"start must be one of {ARM_STARTS}, got {start!r}")
     arm = TwoLinkArm() if arm is None else arm
     path = LissajousPath() if path is None else path
+    if not isinstance(arm, TwoLinkArm):
+        raise TypeError(f"arm must be a TwoLinkArm, got {type(arm).__name__}")
+    if not isinstance(path, LissajousPath):
+        raise TypeError(f"path must be a LissajousPath, got {type(path).__name__}")
+    nonnegative(control_weight, "control_weight")
     lap = round(path.period / arm.dt)
     ref = joint_reference(arm, path, arm.dt * np.arange(lap + 1))
     ff = arm.inverse_dynamics(ref.q, ref.qd, ref.qdd)[:lap]

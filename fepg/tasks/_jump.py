@@ -65,8 +65,18 @@ class JumpTask:
     theta0: NDArray[np.float64] = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        if self.theta0 is None:
-            object.__setattr__(self, "theta0", np.zeros(self.toy.n_features))
+        if not isinstance(self.toy, JumpToy):
+            raise TypeError(f"toy must be a JumpToy, got {type(self.toy).__name__}")
+        for name in ("train_states", "test_states"):
+            states = np.asarray(getattr(self, name), dtype=float)
+            if states.ndim != 2 or states.shape[1] != 4 or states.shape[0] == 0:
+                raise ValueError(f"{name} must have shape (N, 4), N >= 1, got {states.shape}")
+            if not np.all(np.isfinite(states)):
+                raise ValueError(f"{name} contains NaN or inf")
+            object.__setattr__(self, name, states)
+        d = self.toy.n_features
+        theta0 = np.zeros(d) if self.theta0 is None else parameters(self.theta0, (d,), "theta0")
+        object.__setattr__(self, "theta0", theta0)
 
     def success_rate(
         self, theta: ArrayLike, seed: int | np.random.Generator | None = None
@@ -111,6 +121,9 @@ def jump_task(
     JumpTask
     """
     toy = JumpToy() if toy is None else toy
+    if not isinstance(toy, JumpToy):
+        raise TypeError(f"toy must be a JumpToy, got {type(toy).__name__}")
+    seed = count(seed, "seed", minimum=0)
     train = toy.sample_states(count(n_train, "n_train"), seed=seed)
     test = toy.sample_states(count(n_test, "n_test"), seed=seed + 999)
     return JumpTask(toy, train, test)

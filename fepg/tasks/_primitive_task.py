@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from fepg.gradients import girsanov_score
 from fepg.primitives import MovementPrimitive
 from fepg.sde import Paths, simulate
-from fepg.sde.checks import count, parameters
+from fepg.sde.checks import count, nonnegative, output_array, parameters, time_grid
 
 __all__ = ["Batch", "PrimitiveTask"]
 
@@ -84,10 +84,29 @@ class PrimitiveTask:
     settings: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        self.t = np.asarray(self.t, dtype=float)
+        if not isinstance(self.name, str):
+            raise TypeError(f"name must be a str, got {type(self.name).__name__}")
+        if not isinstance(self.primitive, MovementPrimitive):
+            raise TypeError(
+                f"primitive must be a MovementPrimitive (PointAttractor, LimitCycle), got "
+                f"{type(self.primitive).__name__}"
+            )
+        self.t = time_grid(self.t, "t")
         if self.primitive.exploration is None:
             raise ValueError(f"{self.name}: the primitive needs exploration noise to learn")
+        for name in ("state_cost", "metric"):
+            fn = getattr(self, name)
+            if not (callable(fn) or (name == "metric" and fn is None)):
+                raise TypeError(f"{name} must be callable (paths) -> (K,), got {fn!r}")
+        self.control_weight = nonnegative(self.control_weight, "control_weight")
         self.n_rollouts = count(self.n_rollouts, "n_rollouts", minimum=2)
+        if self.until is not None:
+            self.until = count(self.until, "until", minimum=0)
+            if self.until > self.t.size - 1:
+                raise ValueError(
+                    f"until must be a grid index in [0, {self.t.size - 1}] (N = {self.t.size - 1} "
+                    f"steps), got {self.until}"
+                )
 
     @property
     def n_params(self) -> int:
@@ -144,12 +163,7 @@ class PrimitiveTask:
         }
 
     def _state_cost(self, paths: Paths, k: int) -> NDArray[np.float64]:
-        cost = np.asarray(self.state_cost(paths), dtype=float)
-        if cost.shape != (k,):
-            raise ValueError(f"{self.name}: state_cost must return shape ({k},), got {cost.shape}")
-        if not np.all(np.isfinite(cost)):
-            raise ValueError(f"{self.name}: state_cost returned NaN or inf")
-        return cost
+        return output_array(self.state_cost(paths), (k,), f"{self.name}: state_cost")
 
     def rollouts(
         self,
@@ -172,7 +186,7 @@ class PrimitiveTask:
         Batch
         """
         theta = self.check_theta(theta)
-        k = self.n_rollouts if n_rollouts is None else n_rollouts
+        k = self.n_rollouts if n_rollouts is None else count(n_rollouts, "n_rollouts", minimum=2)
         self.primitive.set_params(theta)
         paths = simulate(self.primitive, self.primitive.reset(), self.t, k, seed=seed)
         cost = self._state_cost(paths, k) + self.control_cost(theta)
@@ -202,4 +216,4 @@ class PrimitiveTask:
         paths = self.noiseless_paths(theta)
         if self.metric is None:
             return float(self._state_cost(paths, 1)[0])
-        return float(np.asarray(self.metric(paths), dtype=float).ravel()[0])
+        return float(output_array(self.metric(paths), (1,), f"{self.name}: metric")[0])

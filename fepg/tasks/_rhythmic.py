@@ -54,6 +54,11 @@ def rhythmic_task(
     count(steps_per_period, "steps_per_period")
     omega = 2 * np.pi * frequency
     n = round(periods * steps_per_period)
+    if n < 1:
+        raise ValueError(
+            f"periods * steps_per_period must give at least one step, got periods={periods!r} "
+            f"and steps_per_period={steps_per_period!r}"
+        )
     t = np.linspace(0.0, periods / frequency, n + 1)
     primitive = LimitCycle(
         n_basis, tau=1.0 / omega, goal=0.0, start=1.0, amplitude=1.0, exploration=exploration

@@ -18,7 +18,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.gradients import ModelGradient, SignedDerivative, check_sign_matrix, step_costs
-from fepg.sde.checks import boolean_mask, count, finite_array, weight_matrix
+from fepg.sde.checks import (
+    boolean_mask,
+    count,
+    finite,
+    finite_array,
+    output_array,
+    weight_matrix,
+)
 from fepg.systems import Trajectory, closed_loop_rollout
 
 from ._control_costs import ControlCost
@@ -81,6 +88,21 @@ class TrackingTask:
     settings: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for attr in ("step", "jacobians", "dt", "n_states", "n_controls", "n_noise"):
+            if not hasattr(self.system, attr):
+                raise TypeError(
+                    f"system must be a DiscreteSystem (TwoLinkArm, RCCar), got "
+                    f"{type(self.system).__name__} without {attr!r}"
+                )
+        if not (callable(self.features) and callable(getattr(self.features, "targets", None))):
+            raise TypeError(
+                f"features must be a feature map: callable φ(t, s) with targets(t), got "
+                f"{type(self.features).__name__}"
+            )
+        if self.feedforward is not None and not callable(self.feedforward):
+            raise TypeError(
+                f"feedforward must be callable t (N,) -> (N, m), got {self.feedforward!r}"
+            )
         n, m = self.system.n_states, self.system.n_controls
         set_ = object.__setattr__
         set_(self, "sign", check_sign_matrix(self.sign, n, m))
@@ -89,7 +111,13 @@ class TrackingTask:
         set_(self, "horizon", count(self.horizon, "horizon"))
         set_(self, "lap_steps", count(self.lap_steps, "lap_steps"))
         theta = finite_array(self.theta0, "theta0")
-        d = np.asarray(self.features(0.0, self.s0)).shape[-1]
+        s0 = output_array(self.features.targets(0.0), (n,), "features.targets (at t = 0)")
+        # the feature map once, for one state and for a batch of two (K rows in, K rows out)
+        phi = output_array(self.features(0.0, s0), ("d",), "features (of one state (n,))")
+        d = phi.shape[0]
+        output_array(
+            self.features(np.zeros(2), np.stack([s0, s0])), (2, d), "features (of K = 2 states)"
+        )
         if theta.shape != (d, m):
             raise ValueError(f"theta0 must have shape (d, m) = ({d}, {m}), got {theta.shape}")
         mask = boolean_mask(self.mask, theta.shape)
@@ -137,7 +165,7 @@ class TrackingTask:
         ndarray, shape (N+1, n)
             ``features.targets`` at the N + 1 times.
         """
-        times = t0 + self.dt * np.arange(count(n_steps, "n_steps") + 1)
+        times = finite(t0, "t0") + self.dt * np.arange(count(n_steps, "n_steps") + 1)
         return np.asarray(self.features.targets(times), dtype=float)
 
     def start_state(self, s0: ArrayLike | None = None) -> NDArray[np.float64]:
@@ -199,7 +227,10 @@ class TrackingTask:
         callable
             ``policy(t, s) -> u``.
         """
-        th = np.asarray(theta, dtype=float)
+        th = finite_array(theta, "theta")
+        if th.shape[-2:] != self.theta_shape or th.ndim not in (2, 3):
+            d, m = self.theta_shape
+            raise ValueError(f"theta must have shape ({d}, {m}) or (K, {d}, {m}), got {th.shape}")
         features = self.features
         if th.ndim == 3:
             k = th.shape[0]

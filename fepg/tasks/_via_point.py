@@ -7,7 +7,7 @@ from numpy.typing import NDArray
 
 from fepg.primitives import PointAttractor
 from fepg.sde import Paths
-from fepg.sde.checks import count, positive
+from fepg.sde.checks import count, finite, nonnegative, positive
 
 from ._primitive_task import PrimitiveTask
 
@@ -59,6 +59,9 @@ def via_point_task(
     PrimitiveTask
     """
     dt, duration = positive(dt, "dt"), positive(duration, "duration")
+    p_star, t_star = finite(p_star, "p_star"), finite(t_star, "t_star")
+    via_weight = positive(via_weight, "via_weight")
+    nonnegative(control_weight, "control_weight")
     count(n_basis, "n_basis")
     if duration < dt:
         raise ValueError(f"duration must be >= dt = {dt}, got {duration!r}")
