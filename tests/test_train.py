@@ -392,7 +392,7 @@ def test_step_rule_states():
 def test_state_cost_of_the_wrong_length_is_refused():
     task = task_with_state_cost(lambda paths: np.ones(paths.x.shape[0] + 1))
     # the starting noiseless rollout (K = 1) is checked first, the batch (K = 10) later
-    with pytest.raises(ValueError, match=r"state_cost must return shape \((1|10),\)"):
+    with pytest.raises(ValueError, match=r"state_cost must return an array of shape \((1|10),\)"):
         train(FE, task, np.zeros(10), n_updates=1)
 
 
@@ -410,7 +410,7 @@ def test_state_cost_of_the_wrong_length_is_refused():
     ],
 )
 def test_state_cost_of_the_wrong_shape_is_refused_clearly(state_cost):
-    with pytest.raises(ValueError, match="state_cost must return shape"):
+    with pytest.raises(ValueError, match="state_cost must return an array of shape"):
         train(FE, task_with_state_cost(state_cost), np.zeros(10), n_updates=1)
 
 

@@ -12,7 +12,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike
-from fepg.sde.checks import nonnegative, parameters
+from fepg.sde.checks import finite_array, nonnegative, parameters
+from fepg.sde.checks import seed as check_seed
 from fepg.systems import JUMP_FLIPPED, JUMP_SHORT, JUMP_SUCCESS
 from fepg.tasks import JumpTask
 
@@ -38,10 +39,11 @@ def jump_sign_update(
     -------
     ndarray, shape (d,)
     """
-    th, ph = np.asarray(theta, dtype=float), np.asarray(phi, dtype=float)
+    th, ph = finite_array(theta, "theta"), finite_array(phi, "phi")
     if th.ndim != 1 or ph.shape != th.shape:
         raise ValueError(f"theta and phi must have the same shape (d,), got {th.shape}, {ph.shape}")
-    if outcome not in (JUMP_SHORT, JUMP_SUCCESS, JUMP_FLIPPED):
+    codes = (JUMP_SHORT, JUMP_SUCCESS, JUMP_FLIPPED)
+    if isinstance(outcome, (bool, np.bool_)) or outcome not in codes:
         raise ValueError(f"outcome must be -1, 0 or 1, got {outcome!r}")
     return th + nonnegative(step_size, "step_size") * int(outcome) * ph
 
@@ -83,7 +85,7 @@ def learn_jump(
     theta = parameters(theta0, (toy.n_features,), "theta0")
     sb, _ = toy.check_states(task.train_states if states is None else states)
     step_size = nonnegative(step_size, "step_size")
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed(seed))
     phis = toy.features(sb)
     thetas, controls = [theta], np.empty(sb.shape[0])
     history = History("rollouts", "steps", "outcome", "grad_norm", "step_size")

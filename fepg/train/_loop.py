@@ -255,6 +255,18 @@ def train(
         raise TypeError(f"step must be a step rule (LineSearch(), FixedStep(α)), got {step!r}")
     if not callable(estimator):
         raise TypeError(f"estimator must be callable (cost, score, cost_grad), got {estimator!r}")
+    if not isinstance(task, RolloutTask):
+        raise TypeError(
+            f"task must be a RolloutTask (e.g. fepg.tasks.via_point_task()), got "
+            f"{type(task).__name__}"
+        )
+    if callback is not None and not callable(callback):
+        raise TypeError(f"callback must be callable (update, theta, record), got {callback!r}")
+    if checkpoint is not None and not npz_path(checkpoint).parent.is_dir():
+        raise FileNotFoundError(
+            f"checkpoint {npz_path(checkpoint)}: the folder {npz_path(checkpoint).parent} "
+            "does not exist"
+        )
     theta = task.check_theta(theta0, "theta0")
     root = root_seed(seed)
     config = json.dumps(
@@ -280,7 +292,7 @@ def train(
         tic = time.perf_counter()
         seq = np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, update))
         batch = task.rollouts(theta, seq)
-        estimate = estimator(batch.cost, batch.score, batch.cost_grad)
+        estimate = _estimate(estimator, batch, theta.shape)
         used += task.n_rollouts
         evaluations = [0]
         remaining = np.inf if max_rollouts is None else max_rollouts - used
@@ -330,6 +342,47 @@ def train(
     return LearningResult(np.array(thetas), arrays["noiseless_cost"], arrays)
 
 
+def _estimate(estimator, batch, shape) -> GradientEstimate:
+    """The estimator's output, checked once per update (O(P)): a gradient of θ's shape."""
+    estimate = estimator(batch.cost, batch.score, batch.cost_grad)
+    missing = [a for a in ("gradient", "value", "ess") if not hasattr(estimate, a)]
+    if missing:
+        raise TypeError(
+            f"estimator must return a GradientEstimate, got a {type(estimate).__name__} "
+            f"without {missing}"
+        )
+    try:
+        gradient = np.asarray(estimate.gradient, dtype=float)
+    except (TypeError, ValueError):
+        gradient = np.array(None)
+    if gradient.shape != shape:
+        raise ValueError(
+            f"estimator returned a gradient of shape {gradient.shape}; theta has shape {shape}"
+        )
+    if not np.all(np.isfinite(gradient)):
+        raise ValueError("estimator returned a gradient holding NaN or inf")
+    return estimate
+
+
+def _config_difference(saved: str, config: str) -> str:
+    """The settings in which two configurations differ, in one line."""
+    try:
+        old, new = json.loads(saved), json.loads(config)
+    except (TypeError, ValueError):
+        return "its configuration cannot be read"
+
+    def flat(d, prefix=""):
+        out = {}
+        for k, v in d.items() if isinstance(d, dict) else ():
+            key = f"{prefix}{k}"
+            out.update(flat(v, key + ".") if isinstance(v, dict) else {key: v})
+        return out
+
+    a, b = flat(old), flat(new)
+    keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    return "; ".join(f"{k}: {a.get(k)!r} there, {b.get(k)!r} here" for k in keys[:6])
+
+
 def _save(path, config, thetas, history, state, update, used, elapsed) -> None:
     meta = {"config": config, "state": state, "update": update, "used": used,
             "elapsed": elapsed}  # fmt: skip
@@ -339,28 +392,36 @@ def _save(path, config, thetas, history, state, update, used, elapsed) -> None:
 
 
 def _load(path, config):
+    path = npz_path(path)
     data = read_npz(path, kind="checkpoint")
     try:
         meta = json.loads(str(data["meta"]))
         thetas = np.asarray(data["thetas"], dtype=float)
+        for k in _HISTORY_FIELDS:
+            if data[f"history/{k}"].dtype.kind not in "fiu":
+                raise TypeError(f"history/{k} has dtype {data[f'history/{k}'].dtype}")
         history = {k: data[f"history/{k}"].tolist() for k in _HISTORY_FIELDS}
         state, update, used, elapsed = (
             meta["state"], int(meta["update"]), int(meta["used"]), float(meta["elapsed"])
         )  # fmt: skip
         saved_config = meta["config"]
+        if not isinstance(state, dict):
+            raise TypeError(f"the step rule's state is a {type(state).__name__}, not a dict")
     except (KeyError, ValueError, TypeError) as exc:
         raise FileFormatError(f"checkpoint {path} is damaged: {exc!r}") from None
     if saved_config != config:
         raise ValueError(
-            f"checkpoint {path} was written by another configuration:\n{saved_config}\n"
-            f"now:\n{config}"
+            f"checkpoint {path} was written by another configuration (another task, "
+            f"estimator, step rule, seed or theta0): {_config_difference(saved_config, config)}"
         )
+    n_params = len(json.loads(config)["theta0"])
     if (
-        thetas.ndim != 2
-        or thetas.shape[0] != update + 1
+        thetas.shape != (update + 1, n_params)
+        or not np.all(np.isfinite(thetas))
         or any(len(v) != update for v in history.values())
     ):
         raise FileFormatError(
-            f"checkpoint {path} is damaged: {update} updates but thetas {thetas.shape}"
+            f"checkpoint {path} is damaged: {update} updates need finite thetas of shape "
+            f"({update + 1}, {n_params}) and {update} history entries, got thetas {thetas.shape}"
         )
     return list(thetas), history, state, update, used, elapsed

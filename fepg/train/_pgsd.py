@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from fepg.gradients import ModelGradient, SignedDerivative
 from fepg.sde import SeedLike
 from fepg.sde.checks import count, nonnegative
+from fepg.sde.checks import seed as check_seed
 from fepg.systems import Trajectory, closed_loop_rollout, multi_step_jacobians
 from fepg.tasks import TrackingTask
 
@@ -221,7 +222,7 @@ def run_episodic(
     theta, step_size = _check(estimator, task, theta0, step_size)
     n_updates, steps = count(n_updates, "n_updates"), count(episode_steps, "episode_steps")
     s_init = task.start_state(s0)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed(seed))
     refs = task.targets(steps)
     thetas = [theta]
     costs, tracking = np.empty(n_updates), np.empty(n_updates)

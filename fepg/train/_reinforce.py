@@ -52,7 +52,8 @@ from numpy.typing import ArrayLike
 
 from fepg.gradients import GradientEstimate, LikelihoodRatio, parameter_noise_score, step_costs
 from fepg.sde import SeedLike
-from fepg.sde.checks import count, nonnegative, positive
+from fepg.sde.checks import count, finite, nonnegative, positive
+from fepg.sde.checks import seed as check_seed
 from fepg.systems import closed_loop_rollout
 from fepg.tasks import TrackingTask
 
@@ -145,8 +146,9 @@ def reinforce_gradient(
     """
     th, sig, k = _check(estimator, task, theta, sigma, n_rollouts)
     steps = count(episode_steps, "episode_steps")
+    t0 = finite(t0, "t0")
     s = task.start_state(s0)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed(seed))
     eps = rng.standard_normal((k, *th.shape))
     try:
         traj = _rollouts(task, th + sig * eps, s, float(t0), steps, rng, common_noise)
@@ -224,7 +226,7 @@ def run_reinforce(
     n_updates = count(n_updates, "n_updates")
     steps = count(task.lap_steps if episode_steps is None else episode_steps, "episode_steps")
     s = task.start_state(s0)
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed(seed))
     thetas = [theta]
     history = History("rollouts", "steps", "cost", "tracking", "grad_norm", "step_size")
     episode_costs, starts, segments = [], [], []
@@ -329,7 +331,7 @@ def run_reinforce_online(
     theta, sig, k = _check(estimator, task, theta0, sigma, n_rollouts)
     step_size = nonnegative(step_size, "step_size")
     n_total, steps = count(n_steps, "n_steps"), count(episode_steps, "episode_steps")
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(check_seed(seed))
     n, m = task.system.n_states, task.system.n_controls
     states, controls = np.empty((n_total + 1, n)), np.empty((n_total, m))
     states[0] = task.start_state(s0)
