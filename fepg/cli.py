@@ -22,6 +22,7 @@ import numpy as np
 
 from fepg.sde import simulate
 from fepg.sde.examples import merton_jump_diffusion
+from fepg.sde.files import atomic_file
 
 __all__ = ["main"]
 
@@ -84,10 +85,26 @@ def run_demo(out: Path, n_paths: int, n_steps: int, seed: int) -> dict:
     ax_hist.set(xlabel="x_T", title=f"{n_paths} paths")
     ax_hist.legend()
     fig.tight_layout()
-    fig.savefig(out / "demo.png", dpi=120)
-    plt.close(fig)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    _save_figure(fig, out / "demo.png", dpi=120)
+    _write_json(out / "summary.json", summary)
     return summary
+
+
+def _save_figure(fig, path: Path, dpi: int) -> None:
+    """Write a figure as PNG atomically (an interrupted run leaves the old file) and close it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        with atomic_file(path) as fh:
+            fig.savefig(fh, format="png", dpi=dpi)
+    finally:
+        plt.close(fig)
+
+
+def _write_json(path: Path, data: dict) -> None:
+    """Write ``data`` as indented JSON atomically."""
+    with atomic_file(path) as fh:
+        fh.write(json.dumps(data, indent=2).encode())
 
 
 def run_learning(out: Path, seed: int, via_rollouts: int, rhythmic_rollouts: int) -> dict:
@@ -139,9 +156,8 @@ def run_learning(out: Path, seed: int, via_rollouts: int, rhythmic_rollouts: int
         }
     fig.tight_layout()
     out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out / "learn.png", dpi=110)
-    plt.close(fig)
-    (out / "learn.json").write_text(json.dumps(results, indent=2))
+    _save_figure(fig, out / "learn.png", dpi=110)
+    _write_json(out / "learn.json", results)
     return results
 
 
@@ -201,8 +217,11 @@ def _parser() -> _Parser:
         "--rhythmic-rollouts", type=_count(1), default=600, help="budget, rhythmic task"
     )
     demo.add_argument("--no-learning", action="store_true", help="only the jump diffusion")
-    demo.add_argument(
-        "--debug", action="store_true", help="show the full traceback when a run fails"
+    demo.add_argument(  # SUPPRESS: 'fepg --debug demo' keeps the --debug given before 'demo'
+        "--debug",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="show the full traceback when a run fails",
     )
     return parser
 
@@ -252,8 +271,9 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:
         if args.debug:
             raise
-        print(f"fepg: error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)",
-              file=sys.stderr)  # fmt: skip
+        message = " ".join(str(exc).split())  # one line, whatever the exception says
+        print(f"fepg: error: {type(exc).__name__}: {message} (rerun with --debug for the "
+              "traceback)", file=sys.stderr)  # fmt: skip
         return 1
 
 
