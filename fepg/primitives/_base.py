@@ -275,7 +275,9 @@ class MovementPrimitive(JumpDiffusion):
 
     def G(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """∂drift/∂θ, shape (K, n, P): row z_d holds a_d Φ / τ in the columns of θ_d."""
-        k = self._states(x).shape[0]
+        if x.__class__ is not np.ndarray or x.ndim != 2 or x.shape[1] != self.n_state:
+            self._states(x)  # raises, naming the shapes
+        k = x.shape[0]
         phi = self.features(x[:, : self.n_canonical]) / self._tau
         out = np.zeros((k, self.n_state, self.n_dofs, self.n_basis))
         scale = self.forcing_scale()

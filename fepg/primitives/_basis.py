@@ -25,15 +25,20 @@ def _check_basis_args(n_basis: int, overlap: float) -> float:
     return value
 
 
-def _check_features_args(x, centres, widths, name: str) -> None:
-    """O(1) shape checks of the batched feature functions (they run in every drift)."""
-    if np.ndim(x) != 1:
-        raise ValueError(f"{name} must have shape (K,), one phase per path, got {np.shape(x)}")
-    if np.ndim(centres) != 1 or np.shape(widths) != np.shape(centres):
+def _features_args(x, centres, widths, name: str):
+    """The arrays of the batched feature functions, checked in O(1) (they run in every drift)."""
+    ok = x.__class__ is centres.__class__ is widths.__class__ is np.ndarray
+    if ok and x.ndim == 1 and centres.ndim == 1 and widths.shape == centres.shape:
+        return x, centres, widths
+    x, centres, widths = (np.asarray(a, dtype=float) for a in (x, centres, widths))
+    if x.ndim != 1:
+        raise ValueError(f"{name} must have shape (K,), one phase per path, got {x.shape}")
+    if centres.ndim != 1 or widths.shape != centres.shape:
         raise ValueError(
-            f"centres and widths must have the same shape (B,), got {np.shape(centres)} and "
-            f"{np.shape(widths)}"
+            f"centres and widths must have the same shape (B,), got {centres.shape} and "
+            f"{widths.shape}"
         )
+    return x, centres, widths
 
 
 def gaussian_basis(
@@ -90,7 +95,7 @@ def gaussian_features(
     ndarray, shape (K, B)
         ``exp(-h_i (x - c_i)² / 2)`` normalised over i.
     """
-    _check_features_args(x, centres, widths, "x")
+    x, centres, widths = _features_args(x, centres, widths, "x")
     log_k = -0.5 * widths * (x[:, None] - centres) ** 2
     return _softmax(log_k)
 
@@ -139,7 +144,7 @@ def von_mises_features(
     ndarray, shape (K, B)
         ``exp(h_i (cos(phi - c_i) - 1))`` normalised over i.
     """
-    _check_features_args(phi, centres, widths, "phi")
+    phi, centres, widths = _features_args(phi, centres, widths, "phi")
     return _softmax(widths * (np.cos(phi[:, None] - centres) - 1.0))
 
 

@@ -1,9 +1,11 @@
 """Controlled jump-diffusion models: dx = F(t, x, u) dt + C(t, x) dw + h(t, x, marks) dP.
 
 A model is data plus batched callables; it knows nothing about numerical schemes
-or random numbers (those live in ``_noise`` and ``_schemes``). Shapes are
-validated once per simulation by :meth:`JumpDiffusion.probe`, so the hot loop
-evaluates the user's functions without any checks.
+or random numbers (those live in ``_noise`` and ``_schemes``). Shapes (and values)
+are validated once per simulation by :meth:`JumpDiffusion.probe`; in the hot loop
+the evaluation methods check only the shape of what the user's functions return
+(O(1) per call), so a function whose output changes shape mid-run is named, not
+broadcast.
 """
 
 from __future__ import annotations
@@ -45,6 +47,19 @@ def _shape_error(fn_name: str, expected: tuple, got: object) -> ValueError:
     got_shape = getattr(got, "shape", None)
     what = f"shape {got_shape}" if got_shape is not None else f"a {type(got).__name__}"
     return ValueError(f"{fn_name} must return an array of shape {expected}, got {what}")
+
+
+def _checked(value: object, shape: tuple, fn_name: str) -> NDArray[np.float64]:
+    """O(1) on the hot path: ``value`` itself when it is a float array of ``shape``."""
+    if value.__class__ is np.ndarray and value.shape == shape:
+        return value
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise _shape_error(fn_name, shape, value) from None
+    if arr.shape != shape:
+        raise _shape_error(fn_name, shape, arr)
+    return arr
 
 
 def _as_float_array(
@@ -283,7 +298,7 @@ class JumpDiffusion:
     def drift_at(
         self, t: float, x: NDArray[np.float64], u: NDArray[np.float64] | None
     ) -> NDArray[np.float64]:
-        """F(t, x, u), shape (K, n), unchecked (see :meth:`probe`).
+        """F(t, x, u), shape (K, n), its shape checked (O(1); values: see :meth:`probe`).
 
         Parameters
         ----------
@@ -297,11 +312,10 @@ class JumpDiffusion:
         Returns
         -------
         ndarray, shape (K, n)
-            Whatever the user's drift returns.
+            What the user's drift returns (as a float array).
         """
-        if self.takes_control:
-            return self.drift(t, x, u)
-        return self.drift(t, x)
+        f = self.drift(t, x, u) if self.takes_control else self.drift(t, x)
+        return _checked(f, x.shape, f"{self.name} drift")
 
     def diffusion_at(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """C in its declared form: (K, n, m) general, (K, n) diagonal, (n, m) additive.
@@ -317,14 +331,28 @@ class JumpDiffusion:
         Returns
         -------
         ndarray, shape (K, n, m), (K, n) or (n, m)
-            Unchecked (see :meth:`probe`); the constant matrix itself, not a
-            copy, for constant additive noise.
+            Its leading dimensions checked (O(1); m is checked against the noise by
+            :meth:`apply_diffusion`, values by :meth:`probe`); the constant matrix
+            itself, not a copy, for constant additive noise.
         """
         if self.constant_diffusion is not None:
             return self.constant_diffusion
+        if self.noise == "diagonal":
+            return _checked(self.diffusion(t, x), x.shape, f"{self.name} diffusion (diagonal)")
         if self.noise == "additive":
-            return self.diffusion(t)
-        return self.diffusion(t, x)
+            c, lead = self.diffusion(t), x.shape[1:]
+        else:
+            c, lead = self.diffusion(t, x), x.shape
+        if c.__class__ is not np.ndarray or c.shape[:-1] != lead:  # O(1)
+            try:
+                arr = np.asarray(c, dtype=float)
+            except (TypeError, ValueError):
+                arr = None
+            if arr is None or arr.shape[:-1] != lead or arr.ndim != len(lead) + 1:
+                want = (*lead, "m")
+                raise _shape_error(f"{self.name} diffusion ({self.noise})", want, c)
+            c = arr
+        return c
 
     def diffusion_matrix(self, t: float, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """The full C, shape (K, n, m), whatever the declared form.
@@ -372,6 +400,11 @@ class JumpDiffusion:
         """
         if self.noise == "diagonal":
             return c * dw
+        if c.shape[-1] != dw.shape[1]:  # O(1): m of a callable C must stay that of the noise
+            raise ValueError(
+                f"{self.name} diffusion ({self.noise}) returned {c.shape[-1]} columns (m) but "
+                f"the noise has m = {dw.shape[1]} Brownian motions (its first call's m)"
+            )
         if self.noise == "additive":
             if c is self.constant_diffusion:
                 return dw @ self._constant_diffusion_t

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._model import _checked
 from ._base import Scheme, StepInputs, event_jumps
 
 __all__ = ["Euler", "euler_diffusion_step"]
@@ -13,6 +14,8 @@ def euler_diffusion_step(model, t, dt, x, u, dw, out=None):
     """x + F(t, x, u) dt + C(t, x) dw for a batch, written into ``out`` when given."""
     # (u is None exactly when the drift takes (t, x): simulate checked it)
     f = model.drift(t, x) if u is None else model.drift(t, x, u)
+    if f.__class__ is not np.ndarray or f.shape != x.shape:  # O(1): drift_at's check, inlined
+        f = _checked(f, x.shape, f"{model.name} drift")
     # never modify the user's drift array in place (it may be cached)
     x_next = np.multiply(f, dt, out=out)
     x_next += x

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .._model import _checked
 from ._base import Scheme, StepInputs
 
 __all__ = ["Milstein"]
@@ -40,5 +41,6 @@ class Milstein(Scheme):
         x_next = x + model.drift_at(t, x, u) * dt
         x_next += model.apply_diffusion(c, dw)
         if model.noise == "diagonal":  # additive noise: the correction vanishes
-            x_next += 0.5 * c * model.diffusion_derivative(t, x) * (dw * dw - dt)
+            d = _checked(model.diffusion_derivative(t, x), x.shape, "diffusion_derivative")
+            x_next += 0.5 * c * d * (dw * dw - dt)
         return x_next
