@@ -8,6 +8,10 @@
   :class:`ArmFeatures`) and :func:`car_tracking` (RC car, :class:`CarFeatures`,
   :class:`ControlCost`), both :class:`TrackingTask`.
 - The quadruped jump: :func:`jump_task` (:class:`JumpTask`) on the jump toy.
+- A scalar discounted linear-quadratic problem with closed forms (J, ∇J, k*, the
+  Fisher information, the Gaussian-smoothed J): :func:`linear_quadratic_task`
+  (:class:`LinearQuadraticTask`, rollouts :class:`LinearQuadraticRollouts`, recorded
+  draws :class:`LinearQuadraticNoise`), the test bed of the policy-search family.
 
 This layer imports :mod:`fepg.sde`, :mod:`fepg.primitives`, :mod:`fepg.systems` and
 :mod:`fepg.gradients`, never :mod:`fepg.train`.
@@ -24,6 +28,12 @@ from ._arm import (
 from ._car import CAR_FEATURE_NAMES, CAR_SIGN_MATRIX, CAR_STATE_WEIGHTS, CarFeatures, car_tracking
 from ._control_costs import ControlCost
 from ._jump import JumpTask, jump_success_rate, jump_task
+from ._linear_quadratic import (
+    LinearQuadraticNoise,
+    LinearQuadraticRollouts,
+    LinearQuadraticTask,
+    linear_quadratic_task,
+)
 from ._primitive_task import Batch, PrimitiveTask
 from ._rhythmic import rhythmic_task
 from ._tracking import TrackingTask
@@ -42,12 +52,16 @@ __all__ = [
     "CarFeatures",
     "ControlCost",
     "JumpTask",
+    "LinearQuadraticNoise",
+    "LinearQuadraticRollouts",
+    "LinearQuadraticTask",
     "PrimitiveTask",
     "TrackingTask",
     "arm_tracking",
     "car_tracking",
     "jump_success_rate",
     "jump_task",
+    "linear_quadratic_task",
     "rhythmic_task",
     "via_point_task",
 ]

@@ -1,0 +1,584 @@
+r"""A scalar, discounted, finite-horizon linear-quadratic problem with closed forms.
+
+The test bed of the policy-search family (DESIGN.md §7): every estimator of
+:mod:`fepg.gradients` can be checked against the exact cost, gradient, Fisher
+information and Gaussian-smoothed cost below.
+
+Problem (states ``s``, as every discrete task; N = ``n_steps`` is the horizon H)::
+
+    s_{t+1} = a s_t + b u_t + s_w ξ_t,        ξ_t ~ N(0, 1)   (s_w = 0 allowed)
+    u_t     = k s_t + σ ε_t,                  ε_t ~ N(0, 1)   (the Gaussian policy π_k)
+    s_0     = μ₀ + s₀ z,                      z ~ N(0, 1)     (s₀ = 0: a fixed start)
+    J(k)    = E[ Σ_{t=0}^{N−1} γ^t (q s_t² + r u_t²) + γ^N q_N s_N² ]
+
+Closed forms. With m_t = E[s_t²] and c = a + b k, independence of s_t, ε_t, ξ_t gives::
+
+    m_0 = μ₀² + s₀²,          m_{t+1} = c² m_t + b² σ² + s_w²
+    E[u_t²] = k² m_t + σ²
+    J(k) = Σ_{t<N} γ^t ((q + r k²) m_t + r σ²) + γ^N q_N m_N
+
+and, differentiating the recursion (m′_0 = 0)::
+
+    m′_{t+1} = 2 b c m_t + c² m′_t
+    J′(k)    = Σ_{t<N} γ^t (2 r k m_t + (q + r k²) m′_t) + γ^N q_N m′_N
+
+m_t is a polynomial of degree 2t in k, so J is a polynomial of degree 2N: the
+Gaussian-smoothed cost E_ε[J(μ + σ_θ ε)] of parameter-space exploration (PGPE) and
+its derivatives are *exact* by Gauss–Hermite quadrature with N + 1 nodes or more
+(:meth:`LinearQuadraticTask.smoothed_cost` uses N + 2).
+
+Free energy (DESIGN.md §4, risk seeking). Every s_t, u_t is affine in the standard
+normal draws x = (z, ε, ξ), so the total cost is L = xᵀAx + gᵀx + L₀ with A ⪰ 0,
+and the Gaussian integral gives ξ(k) = −(1/ρ) log E[e^{−ρL}] = L₀ + log det(I + 2ρA)/(2ρ)
+− (ρ/2) gᵀ(I + 2ρA)⁻¹g (:meth:`LinearQuadraticTask.free_energy`); ρ → 0 gives
+L₀ + tr A = J.
+
+The per-step policy score is ∂ log π_k(u_t | s_t)/∂k = (u_t − k s_t) s_t / σ² =
+ε_t s_t / σ. Scores of different steps are uncorrelated (E[score_t | past] = 0), so
+the (undiscounted) Fisher information of the trajectory distribution is
+F(k) = E[(Σ_t ε_t s_t/σ)²] = Σ_{t<N} m_t / σ².
+
+Minimiser. With r > 0, J(k) ≥ r k² Σ_{t<N} γ^t m_t ≥ r k² ℓ, where
+ℓ = m_0 + Σ_{1≤t<N} γ^t (b²σ² + s_w²) bounds Σ γ^t m_t below for every k; so every
+minimiser lies in |k| ≤ B = √(J(0) / (r ℓ)). :meth:`~LinearQuadraticTask.optimal_gain`
+evaluates the closed-form J on 4001 points of [−B, B], takes the best, and refines it
+between its grid neighbours: the root of the closed-form J′ by ``scipy.optimize.brentq``
+(xtol 1e-14) where J′ changes sign there (the usual case), else
+``scipy.optimize.minimize_scalar`` (bounded Brent) on J. J may have more than one local
+minimum; the grid picks the global one's basin unless another local minimum's value is
+within the grid's error (about J″·(2B/4000)²) of it.
+
+The system noise, exploration and start are drawn before anything else and
+independently of k (:class:`LinearQuadraticNoise`), so the same seed — or the same
+recorded ``noise`` — gives common random numbers across gains (PEGASUS).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.polynomial.hermite_e import hermegauss
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq, minimize_scalar
+
+from fepg.sde import SeedLike, root_seed
+from fepg.sde.checks import count, finite, finite_array, nonnegative, positive
+
+__all__ = [
+    "LinearQuadraticNoise",
+    "LinearQuadraticRollouts",
+    "LinearQuadraticTask",
+    "linear_quadratic_task",
+]
+
+_GRID_POINTS = 4001
+
+
+@dataclass(frozen=True)
+class LinearQuadraticNoise:
+    """The standard normal draws of K rollouts: replaying them gives common random numbers.
+
+    Attributes
+    ----------
+    exploration : ndarray, shape (K, N)
+        ε_t of the policy u_t = k s_t + σ ε_t.
+    system : ndarray, shape (K, N)
+        ξ_t of the system; the disturbance is w_t = s_w ξ_t.
+    start : ndarray, shape (K,)
+        z of the start s_0 = μ₀ + s₀ z.
+    """
+
+    exploration: NDArray[np.float64]
+    system: NDArray[np.float64]
+    start: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        eps = finite_array(self.exploration, "noise.exploration")
+        xi = finite_array(self.system, "noise.system")
+        z = finite_array(self.start, "noise.start")
+        if eps.ndim != 2 or eps.shape[0] < 1 or eps.shape[1] < 1:
+            raise ValueError(f"noise.exploration must have shape (K, N), got shape {eps.shape}")
+        if xi.shape != eps.shape:
+            raise ValueError(
+                f"noise.system must have the shape of noise.exploration {eps.shape}, "
+                f"got shape {xi.shape}"
+            )
+        if z.shape != (eps.shape[0],):
+            raise ValueError(f"noise.start must have shape ({eps.shape[0]},), got shape {z.shape}")
+        object.__setattr__(self, "exploration", eps)
+        object.__setattr__(self, "system", xi)
+        object.__setattr__(self, "start", z)
+
+    @property
+    def n_rollouts(self) -> int:
+        """K, the number of rollouts recorded."""
+        return int(self.start.shape[0])
+
+    @property
+    def n_steps(self) -> int:
+        """N, the number of steps of each rollout."""
+        return int(self.exploration.shape[1])
+
+
+@dataclass(frozen=True)
+class LinearQuadraticRollouts:
+    """K rollouts of a :class:`LinearQuadraticTask`.
+
+    Attributes
+    ----------
+    gain : ndarray, shape (K,)
+        The gain k of each rollout (all equal unless per-rollout gains were given).
+    sigma : float
+        The policy's exploration σ.
+    states : ndarray, shape (K, N+1)
+        s_0 .. s_N.
+    controls : ndarray, shape (K, N)
+        u_0 .. u_{N−1}.
+    step_costs : ndarray, shape (K, N)
+        *Discounted* step costs γ^t (q s_t² + r u_t²), indexed by the control; the last
+        column also holds the terminal cost γ^N q_N s_N² (which u_{N−1} influences), so
+        ``step_costs.sum(1)`` is each rollout's total cost, whose mean estimates J(k).
+    disturbance : ndarray, shape (K, N)
+        The system noise w_t = s_w ξ_t added to s_{t+1}.
+    noise : LinearQuadraticNoise
+        The draws; ``task.rollouts(k', K, noise=rollouts.noise)`` replays them at k'.
+    """
+
+    gain: NDArray[np.float64]
+    sigma: float
+    states: NDArray[np.float64]
+    controls: NDArray[np.float64]
+    step_costs: NDArray[np.float64]
+    disturbance: NDArray[np.float64]
+    noise: LinearQuadraticNoise
+
+    @property
+    def exploration(self) -> NDArray[np.float64]:
+        """The exploration ε_t of u_t = k s_t + σ ε_t, shape (K, N)."""
+        return self.noise.exploration
+
+    @property
+    def cost(self) -> NDArray[np.float64]:
+        """Total discounted cost of each rollout, shape (K,)."""
+        return self.step_costs.sum(axis=1)
+
+    @property
+    def step_scores(self) -> NDArray[np.float64]:
+        """Per-step policy scores ∂ log π(u_t|s_t)/∂k = ε_t s_t / σ, shape (K, N).
+
+        Raises
+        ------
+        ValueError
+            If σ = 0 (a deterministic policy has no score).
+        """
+        if self.sigma == 0:
+            raise ValueError("the policy scores need sigma > 0; these rollouts have sigma = 0")
+        return self.noise.exploration * self.states[:, :-1] / self.sigma
+
+    @property
+    def score(self) -> NDArray[np.float64]:
+        """Score of each whole rollout, Σ_t ε_t s_t / σ, shape (K, 1) (P = 1)."""
+        return self.step_scores.sum(axis=1)[:, None]
+
+
+@dataclass(frozen=True)
+class LinearQuadraticTask:
+    """The scalar LQ problem of the module docstring, with its closed forms.
+
+    Parameters
+    ----------
+    a, b : float
+        The system s_{t+1} = a s_t + b u_t + s_w ξ_t (finite; any sign).
+    q : float
+        State weight q >= 0 of the step cost.
+    r : float
+        Control weight r > 0 (it makes J coercive, so a minimiser k* exists).
+    q_final : float, optional
+        Terminal weight q_N >= 0 of γ^N q_N s_N²; ``q`` when omitted.
+    discount : float
+        γ in (0, 1].
+    n_steps : int
+        N >= 1, the horizon: controls u_0 .. u_{N−1}.
+    sigma : float
+        Exploration σ >= 0 of the Gaussian policy (σ = 0: deterministic, no scores).
+    noise_std : float
+        s_w >= 0 of the system noise.
+    start_mean : float
+        μ₀ of the start.
+    start_std : float
+        s₀ >= 0 of the start (0: a fixed start μ₀).
+    """
+
+    a: float
+    b: float
+    q: float
+    r: float
+    q_final: float | None = None
+    discount: float = 1.0
+    n_steps: int = 20
+    sigma: float = 0.3
+    noise_std: float = 0.0
+    start_mean: float = 1.0
+    start_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "a", finite(self.a, "a"))
+        set_(self, "b", finite(self.b, "b"))
+        set_(self, "q", nonnegative(self.q, "q"))
+        set_(self, "r", positive(self.r, "r"))
+        qf = self.q if self.q_final is None else nonnegative(self.q_final, "q_final")
+        set_(self, "q_final", qf)
+        gamma = positive(self.discount, "discount")
+        if gamma > 1:
+            raise ValueError(f"discount must be in (0, 1], got {self.discount!r}")
+        set_(self, "discount", gamma)
+        set_(self, "n_steps", count(self.n_steps, "n_steps"))
+        set_(self, "sigma", nonnegative(self.sigma, "sigma"))
+        set_(self, "noise_std", nonnegative(self.noise_std, "noise_std"))
+        set_(self, "start_mean", finite(self.start_mean, "start_mean"))
+        set_(self, "start_std", nonnegative(self.start_std, "start_std"))
+
+    # -- closed forms -------------------------------------------------------------------
+
+    def _gains(self, k: ArrayLike) -> NDArray[np.float64]:
+        return finite_array(k, "k")
+
+    def _moments(self, k: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        """m_t and m′_t, shape (N+1, *k.shape)."""
+        n = self.n_steps
+        c = self.a + self.b * k
+        drive = self.b**2 * self.sigma**2 + self.noise_std**2
+        m = np.empty((n + 1, *k.shape))
+        dm = np.empty_like(m)
+        m[0] = self.start_mean**2 + self.start_std**2
+        dm[0] = 0.0
+        for t in range(n):
+            m[t + 1] = c**2 * m[t] + drive
+            dm[t + 1] = 2 * self.b * c * m[t] + c**2 * dm[t]
+        return m, dm
+
+    def _discounts(self, ndim: int) -> NDArray[np.float64]:
+        g = self.discount ** np.arange(self.n_steps + 1, dtype=float)
+        return g.reshape((-1,) + (1,) * ndim)
+
+    def second_moments(self, k: ArrayLike) -> NDArray[np.float64]:
+        """m_t = E[s_t²] under the gain k, t = 0 .. N.
+
+        Parameters
+        ----------
+        k : float or array_like, shape (G,)
+            Gain(s).
+
+        Returns
+        -------
+        ndarray, shape (N+1,) or (N+1, G)
+        """
+        return self._moments(self._gains(k))[0]
+
+    def cost(self, k: ArrayLike) -> float | NDArray[np.float64]:
+        """The exact J(k) (module docstring).
+
+        Parameters
+        ----------
+        k : float or array_like, shape (G,)
+            Gain(s).
+
+        Returns
+        -------
+        float or ndarray, shape (G,)
+        """
+        kk = self._gains(k)
+        m, _ = self._moments(kk)
+        g = self._discounts(kk.ndim)
+        n = self.n_steps
+        run = (g[:n] * ((self.q + self.r * kk**2) * m[:n] + self.r * self.sigma**2)).sum(0)
+        out = run + g[n] * self.q_final * m[n]
+        return float(out) if out.ndim == 0 else out
+
+    def gradient(self, k: ArrayLike) -> float | NDArray[np.float64]:
+        """The exact dJ/dk (module docstring).
+
+        Parameters
+        ----------
+        k : float or array_like, shape (G,)
+            Gain(s).
+
+        Returns
+        -------
+        float or ndarray, shape (G,)
+        """
+        kk = self._gains(k)
+        m, dm = self._moments(kk)
+        g = self._discounts(kk.ndim)
+        n = self.n_steps
+        run = (g[:n] * (2 * self.r * kk * m[:n] + (self.q + self.r * kk**2) * dm[:n])).sum(0)
+        out = run + g[n] * self.q_final * dm[n]
+        return float(out) if out.ndim == 0 else out
+
+    def fisher(self, k: ArrayLike) -> float | NDArray[np.float64]:
+        """Fisher information of the trajectory distribution, F(k) = Σ_{t<N} m_t / σ².
+
+        Parameters
+        ----------
+        k : float or array_like, shape (G,)
+            Gain(s).
+
+        Returns
+        -------
+        float or ndarray, shape (G,)
+            E[(Σ_t ε_t s_t / σ)²] (undiscounted: the score of the whole trajectory).
+        """
+        if self.sigma == 0:
+            raise ValueError("the Fisher information needs sigma > 0, got sigma = 0")
+        m, _ = self._moments(self._gains(k))
+        out = m[: self.n_steps].sum(0) / self.sigma**2
+        return float(out) if out.ndim == 0 else out
+
+    def smoothed_cost(self, mean: float, std: float) -> tuple[float, float, float]:
+        """E_ε[J(mean + std·ε)], ε ~ N(0, 1), and its derivatives in mean and std (exact).
+
+        J is a polynomial of degree 2N in k, so Gauss–Hermite quadrature with N + 2
+        nodes is exact (up to rounding) for it and for J′·ε.
+
+        Parameters
+        ----------
+        mean : float
+            μ of the gain distribution N(μ, std²).
+        std : float
+            Its standard deviation, >= 0.
+
+        Returns
+        -------
+        value, d_mean, d_std : float
+            E[J(μ + std ε)], E[J′(μ + std ε)], E[J′(μ + std ε) ε].
+        """
+        mu = finite(mean, "mean")
+        sd = nonnegative(std, "std")
+        nodes, weights = hermegauss(self.n_steps + 2)
+        weights = weights / np.sqrt(2 * np.pi)
+        ks = mu + sd * nodes
+        grad = self.gradient(ks)
+        return (
+            float(weights @ self.cost(ks)),
+            float(weights @ grad),
+            float(weights @ (grad * nodes)),
+        )
+
+    def free_energy(self, k: float, rho: float) -> float:
+        """The exact free energy ξ(k) = −(1/ρ) log E[exp(−ρ L)] of the total cost L.
+
+        Every s_t and u_t is affine in the standard normal draws x = (z, ε, ξ) (2N + 1
+        of them), so L = xᵀAx + gᵀx + L₀ and (module docstring)
+        ξ = L₀ + log det(I + 2ρA) / (2ρ) − (ρ/2) gᵀ(I + 2ρA)⁻¹g, which tends to J as ρ → 0;
+        log det is Σ log1p(2ρλ) over the eigenvalues λ of A, accurate at small ρ.
+
+        Parameters
+        ----------
+        k : float
+            The gain.
+        rho : float
+            Risk sensitivity ρ > 0 (risk seeking, as :class:`fepg.gradients.FreeEnergy`).
+
+        Returns
+        -------
+        float
+        """
+        kk = finite(k, "k")
+        rho = positive(rho, "rho")
+        n = self.n_steps
+        dim = 2 * n + 1  # x = (z, ε_0..ε_{N−1}, ξ_0..ξ_{N−1})
+        c_loop = self.a + self.b * kk
+        mean, vec = self.start_mean, np.zeros(dim)
+        vec[0] = self.start_std
+        quad = np.zeros((dim, dim))
+        lin = np.zeros(dim)
+        const = 0.0
+
+        def add(weight: float, alpha: float, beta: NDArray[np.float64]) -> None:
+            nonlocal const, lin, quad
+            const += weight * alpha**2
+            lin = lin + 2 * weight * alpha * beta
+            quad = quad + weight * np.outer(beta, beta)
+
+        for t in range(n):
+            w_t = self.discount**t
+            u_vec = kk * vec
+            u_vec[1 + t] += self.sigma
+            add(w_t * self.q, mean, vec)
+            add(w_t * self.r, kk * mean, u_vec)
+            vec = c_loop * vec
+            vec[1 + t] += self.b * self.sigma
+            vec[1 + n + t] += self.noise_std
+            mean = c_loop * mean
+        add(self.discount**n * self.q_final, mean, vec)
+        # A = V diag(λ) Vᵀ ⪰ 0: log det(I + 2ρA) = Σ log1p(2ρλ), accurate as ρ → 0
+        lam, vecs = np.linalg.eigh(quad)
+        lam = np.maximum(lam, 0.0)
+        proj = vecs.T @ lin
+        logdet = np.log1p(2 * rho * lam).sum()
+        return float(const + logdet / (2 * rho) - rho / 2 * (proj**2 / (1 + 2 * rho * lam)).sum())
+
+    def optimal_gain(self) -> float:
+        """k*, the minimiser of the closed-form J (grid search, then bounded Brent).
+
+        See the module docstring for the search interval |k| <= B and the grid.
+
+        Returns
+        -------
+        float
+
+        Raises
+        ------
+        ValueError
+            If J does not depend on k (ℓ = 0: no noise reaches s_1 .. s_{N−1} and
+            s_0 = 0, or N = 1 with s_0 = 0).
+        """
+        m0 = self.start_mean**2 + self.start_std**2
+        drive = self.b**2 * self.sigma**2 + self.noise_std**2
+        ell = m0 + drive * sum(self.discount**t for t in range(1, self.n_steps))
+        if ell <= 0:
+            raise ValueError("J(k) does not depend on k for this task, so k* is not defined")
+        bound = float(np.sqrt(self.cost(0.0) / (self.r * ell)))
+        grid = np.linspace(-bound, bound, _GRID_POINTS)
+        i = int(np.argmin(self.cost(grid)))
+        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, _GRID_POINTS - 1)]
+        if self.gradient(lo) < 0 < self.gradient(hi):
+            return float(brentq(self.gradient, lo, hi, xtol=1e-14, rtol=4 * np.finfo(float).eps))
+        res = minimize_scalar(
+            self.cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-12}
+        )
+        return float(res.x)
+
+    # -- rollouts -------------------------------------------------------------------------
+
+    def draw_noise(self, n_rollouts: int, seed: SeedLike = None) -> LinearQuadraticNoise:
+        """The standard normal draws of K rollouts (start, then exploration, then system).
+
+        Parameters
+        ----------
+        n_rollouts : int
+            K >= 1.
+        seed : int, Generator, SeedSequence or None
+            The same seed gives the same draws, whatever the gain.
+
+        Returns
+        -------
+        LinearQuadraticNoise
+        """
+        kk = count(n_rollouts, "n_rollouts")
+        rng = np.random.default_rng(root_seed(seed))
+        z = rng.standard_normal(kk)
+        eps = rng.standard_normal((kk, self.n_steps))
+        xi = rng.standard_normal((kk, self.n_steps))
+        return LinearQuadraticNoise(eps, xi, z)
+
+    def rollouts(
+        self,
+        k: ArrayLike,
+        n_rollouts: int,
+        seed: SeedLike = None,
+        *,
+        noise: LinearQuadraticNoise | None = None,
+    ) -> LinearQuadraticRollouts:
+        """K rollouts of the policy u_t = k s_t + σ ε_t, all at once (a loop over t only).
+
+        Parameters
+        ----------
+        k : float or array_like, shape (K,)
+            The gain, or one gain per rollout (parameter-space exploration, PGPE).
+        n_rollouts : int
+            K >= 1.
+        seed : int, Generator, SeedSequence or None
+            Seed of :meth:`draw_noise`; must be None when ``noise`` is given.
+        noise : LinearQuadraticNoise, optional
+            Recorded draws (``rollouts.noise`` of an earlier call, K rows) to replay:
+            common random numbers across gains.
+
+        Returns
+        -------
+        LinearQuadraticRollouts
+        """
+        kk = count(n_rollouts, "n_rollouts")
+        if noise is None:
+            noise = self.draw_noise(kk, seed)
+        else:
+            if not isinstance(noise, LinearQuadraticNoise):
+                raise ValueError(
+                    f"noise must be a LinearQuadraticNoise, got {type(noise).__name__}"
+                )
+            if seed is not None:
+                raise ValueError("give either seed or noise, not both (noise fixes the draws)")
+            if noise.n_rollouts != kk or noise.n_steps != self.n_steps:
+                raise ValueError(
+                    f"noise must hold ({kk}, {self.n_steps}) draws (n_rollouts, n_steps), "
+                    f"got ({noise.n_rollouts}, {noise.n_steps})"
+                )
+        gains = finite_array(k, "k")
+        if gains.ndim == 0:
+            gains = np.full(kk, float(gains))
+        elif gains.shape != (kk,):
+            raise ValueError(f"k must be a number or have shape ({kk},), got shape {gains.shape}")
+        n = self.n_steps
+        # time-major inside the loop (contiguous rows), (K, ·) outside
+        explore = self.sigma * noise.exploration.T
+        disturb = self.noise_std * noise.system.T
+        states = np.empty((n + 1, kk))
+        controls = np.empty((n, kk))
+        states[0] = self.start_mean + self.start_std * noise.start
+        for t in range(n):
+            np.multiply(gains, states[t], out=controls[t])
+            controls[t] += explore[t]
+            states[t + 1] = self.a * states[t] + self.b * controls[t] + disturb[t]
+        g = self.discount ** np.arange(n + 1, dtype=float)
+        step_costs = g[:n, None] * (self.q * states[:n] ** 2 + self.r * controls**2)
+        step_costs[-1] += g[n] * self.q_final * states[n] ** 2
+        return LinearQuadraticRollouts(
+            gains,
+            self.sigma,
+            np.ascontiguousarray(states.T),
+            np.ascontiguousarray(controls.T),
+            np.ascontiguousarray(step_costs.T),
+            np.ascontiguousarray(disturb.T),
+            noise,
+        )
+
+
+def linear_quadratic_task(**settings: Any) -> LinearQuadraticTask:
+    """The LQ test problem with defaults: a stable optimum well inside the search range.
+
+    Defaults a = 1 (open loop marginally stable), b = 0.5, q = 1, r = 0.1, q_N = q,
+    γ = 0.95, N = 20, σ = 0.3, s_w = 0.1, μ₀ = 1, s₀ = 0.5. Their k* ≈ −1.51 gives a
+    closed loop a + b k* ≈ 0.24.
+
+    Parameters
+    ----------
+    **settings
+        Any field of :class:`LinearQuadraticTask` (``a``, ``b``, ``q``, ``r``,
+        ``q_final``, ``discount``, ``n_steps``, ``sigma``, ``noise_std``,
+        ``start_mean``, ``start_std``) to override; another name is an error.
+
+    Returns
+    -------
+    LinearQuadraticTask
+    """
+    defaults: dict[str, Any] = {
+        "a": 1.0,
+        "b": 0.5,
+        "q": 1.0,
+        "r": 0.1,
+        "q_final": None,
+        "discount": 0.95,
+        "n_steps": 20,
+        "sigma": 0.3,
+        "noise_std": 0.1,
+        "start_mean": 1.0,
+        "start_std": 0.5,
+    }
+    unknown = sorted(set(settings) - set(defaults))
+    if unknown:
+        raise ValueError(f"unknown settings {unknown}; known: {sorted(defaults)}")
+    defaults.update(settings)
+    return LinearQuadraticTask(**defaults)
