@@ -10,12 +10,19 @@ imports nothing of fepg but :mod:`fepg.sde`.
 - Likelihood-ratio family: :class:`LikelihoodRatio` (REINFORCE with either score and
   the baselines of :data:`BASELINES`) and :class:`FreeEnergy` (DESIGN.md §4: the
   risk-sensitive gradient with log-sum-exp weights, score centring, ESS).
+- The rest of the policy-search family (DESIGN.md §7): :class:`CentralDifferences`
+  (with :func:`central_difference_points` and :func:`central_difference_seeds` for common
+  random numbers), :class:`GPOMDP` (costs to come, per-step baselines),
+  :class:`NaturalGradient` (damped F̂⁻¹ĝ, :func:`fisher_information`),
+  :class:`EpisodicNAC` (eNAC regression) and :class:`PGPE` (parameter-space exploration,
+  :func:`pgpe_parameters`).
 - Signed derivative (DESIGN.md §6): :class:`SignedDerivative` (PGSD), :class:`ModelGradient`
   (the true gradient from exact Jacobians), the pure :func:`control_gradients` /
   :func:`policy_gradient`, the quadratic :func:`step_costs`; and the validation of a
   sign matrix against exact Jacobians, :func:`validate_sign_matrix`.
 """
 
+from ._enac import EpisodicNAC
 from ._estimators import (
     BASELINES,
     FreeEnergy,
@@ -25,6 +32,14 @@ from ._estimators import (
     likelihood_ratio,
     parameter_noise_score,
 )
+from ._finite_differences import (
+    CentralDifferences,
+    central_difference_points,
+    central_difference_seeds,
+)
+from ._gpomdp import GPOMDP, GPOMDP_BASELINES
+from ._natural import NaturalGradient, fisher_information
+from ._pgpe import PGPE, PGPE_BASELINES, pgpe_parameters
 from ._score import (
     SingularMeasureError,
     casadi_theta_jacobian,
@@ -44,22 +59,33 @@ from ._signed import (
 
 __all__ = [
     "BASELINES",
+    "GPOMDP",
+    "GPOMDP_BASELINES",
+    "PGPE",
+    "PGPE_BASELINES",
+    "CentralDifferences",
+    "EpisodicNAC",
     "FreeEnergy",
     "GradientEstimate",
     "LikelihoodRatio",
     "ModelGradient",
+    "NaturalGradient",
     "SignValidation",
     "SignedDerivative",
     "SingularMeasureError",
     "casadi_theta_jacobian",
+    "central_difference_points",
+    "central_difference_seeds",
     "check_sign_matrix",
     "control_gradients",
     "dominant_sign_matrix",
+    "fisher_information",
     "free_energy",
     "girsanov_score",
     "likelihood_ratio",
     "linear_policy_jacobian",
     "parameter_noise_score",
+    "pgpe_parameters",
     "policy_gradient",
     "score_accumulator",
     "step_costs",
