@@ -297,6 +297,12 @@ CASES = [
         r"factor must be an int >= 1, got True",
         id="sde-coarsen-bool",
     ),
+    pytest.param(
+        lambda tmp: simulate(ou(), [1.0], T, 3, seed=0, record_noise="no"),
+        TypeError,
+        r"record_noise must be True or False, got 'no'",
+        id="sde-record-noise-string",
+    ),
     # fepg.primitives
     pytest.param(
         lambda tmp: PointAttractor(tau="1"),
@@ -534,6 +540,12 @@ CASES = [
         ValueError,
         r"via_weight must be finite and > 0",
         id="tasks-via-weight-negative",
+    ),
+    pytest.param(
+        lambda tmp: via_point_task(causal="yes"),
+        TypeError,
+        r"causal must be True or False, got 'yes'",
+        id="tasks-via-causal-string",
     ),
     pytest.param(
         lambda tmp: rhythmic_task(periods=0.001),

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import logsumexp
 
-from fepg.sde.checks import positive
+from fepg.sde.checks import flag, positive
 
 __all__ = [
     "BASELINES",
@@ -203,6 +203,7 @@ class FreeEnergy:
 
     def __post_init__(self) -> None:
         positive(self.rho, "rho")
+        flag(self.center_score, "center_score")
         if self.risk not in ("seeking", "averse"):
             raise ValueError(f"risk must be 'seeking' or 'averse', got {self.risk!r}")
         if self.rho_scale not in ("fixed", "range"):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import positive
+from fepg.sde.checks import flag, positive
 
 from ._signed import check_sign_matrix
 
@@ -108,7 +108,7 @@ def validate_sign_matrix(
     j = _jacobian_stack(jacobians)
     n, m = j.shape[-2:]
     s = check_sign_matrix(sign, n, m)
-    min_scale = positive(min_scale, "min_scale")
+    min_scale, per_horizon = positive(min_scale, "min_scale"), flag(per_horizon, "per_horizon")
     valid = np.all(np.isfinite(j), axis=(-2, -1))  # (T, H)
     jz = np.where(valid[..., None, None], j, 0.0)
     proj = np.einsum("thij,ij->thi", jz, s)  # J_i · S_i

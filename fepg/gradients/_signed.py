@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import boolean_mask, count, finite_array, weight_matrix
+from fepg.sde.checks import boolean_mask, count, finite_array, flag, weight_matrix
 
 from ._estimators import GradientEstimate
 
@@ -413,6 +413,7 @@ class ModelGradient(_WindowEstimator):
 
     def __post_init__(self) -> None:
         self._check_weights()
+        flag(self.closed_loop, "closed_loop")
 
     def __call__(
         self,

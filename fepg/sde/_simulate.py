@@ -174,6 +174,7 @@ def simulate(
         raise ValueError(f"x0 has {x0.shape[0]} rows but n_paths is {k_total}")
     if policy is not None and not callable(policy):
         raise TypeError(f"policy must be callable (t, x) -> u, got {type(policy).__name__}")
+    record_noise = checks.flag(record_noise, "record_noise")
     if on_nonfinite not in ("raise", "flag"):
         raise ValueError(f"on_nonfinite must be 'raise' or 'flag', got {on_nonfinite!r}")
     save_idx = _check_save_at(save_at, n_steps)

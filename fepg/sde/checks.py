@@ -23,6 +23,7 @@ __all__ = [
     "count",
     "finite",
     "finite_array",
+    "flag",
     "nonnegative",
     "output_array",
     "parameters",
@@ -81,6 +82,26 @@ def nonnegative(value: Any, name: str) -> float:
     if v is None or not np.isfinite(v) or v < 0:
         raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
     return v
+
+
+def flag(value: Any, name: str) -> bool:
+    """A switch: ``True`` or ``False`` (a numpy bool too), never a string or a number.
+
+    ``"no"``, ``0.5`` or ``None`` would otherwise be read by their truth value.
+
+    Parameters
+    ----------
+    value : bool
+    name : str
+        The argument's name, for the error message.
+
+    Returns
+    -------
+    bool
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
 
 
 def finite(value: Any, name: str) -> float:

@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import count, finite, nonnegative
+from fepg.sde.checks import count, finite, flag, nonnegative
 from fepg.sde.checks import seed as check_seed
 
 __all__ = ["Policy", "Trajectory", "closed_loop_rollout"]
@@ -103,7 +103,7 @@ def closed_loop_rollout(
     rng = np.random.default_rng(check_seed(seed))
     n_steps = count(n_steps, "n_steps")
     exploration = nonnegative(exploration, "exploration")
-    t0 = finite(t0, "t0")
+    t0, common_noise = finite(t0, "t0"), flag(common_noise, "common_noise")
     s = np.array(s0, dtype=float)
     n, m, q = system.n_states, system.n_controls, system.n_noise
     if s.shape[-1:] != (n,) or s.ndim > 2:

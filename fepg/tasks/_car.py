@@ -74,7 +74,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import positive
+from fepg.sde.checks import flag, positive
 from fepg.systems import RCCar
 
 from ._control_costs import ControlCost
@@ -365,6 +365,7 @@ def car_tracking(
         S = :data:`CAR_SIGN_MATRIX`, Q = diag :data:`CAR_STATE_WEIGHTS`, R = 0, θ₀ the
         PD controller, ``feedforward`` the car's kinematic feedforward.
     """
+    control_cost, masked = flag(control_cost, "control_cost"), flag(masked, "masked")
     car = RCCar() if car is None else car
     features = CarFeatures(car, **feature_options)
     return TrackingTask(

@@ -7,7 +7,7 @@ from numpy.typing import NDArray
 
 from fepg.primitives import PointAttractor
 from fepg.sde import Paths
-from fepg.sde.checks import count, finite, nonnegative, positive
+from fepg.sde.checks import count, finite, flag, nonnegative, positive
 
 from ._primitive_task import PrimitiveTask
 
@@ -62,6 +62,7 @@ def via_point_task(
     p_star, t_star = finite(p_star, "p_star"), finite(t_star, "t_star")
     via_weight = positive(via_weight, "via_weight")
     nonnegative(control_weight, "control_weight")
+    causal = flag(causal, "causal")
     count(n_basis, "n_basis")
     if duration < dt:
         raise ValueError(f"duration must be >= dt = {dt}, got {duration!r}")

@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fepg.gradients import GradientEstimate
 from fepg.sde import SeedLike, root_seed
-from fepg.sde.checks import count, nonnegative, positive
+from fepg.sde.checks import count, flag, nonnegative, positive
 from fepg.sde.files import FileFormatError, npz_path, read_npz, write_npz
 
 from ._protocols import RolloutTask, StepRule
@@ -61,6 +61,7 @@ class FixedStep:
     def __post_init__(self) -> None:
         object.__setattr__(self, "step_size", nonnegative(self.step_size, "step_size"))
         object.__setattr__(self, "decay", nonnegative(self.decay, "decay"))
+        flag(self.normalize, "normalize")
 
     def init(self) -> dict[str, float]:
         """Initial state."""
@@ -260,6 +261,7 @@ def train(
             f"task must be a RolloutTask (e.g. fepg.tasks.via_point_task()), got "
             f"{type(task).__name__}"
         )
+    monitor, progress = flag(monitor, "monitor"), flag(progress, "progress")
     if callback is not None and not callable(callback):
         raise TypeError(f"callback must be callable (update, theta, record), got {callback!r}")
     if checkpoint is not None and not npz_path(checkpoint).parent.is_dir():

@@ -52,7 +52,7 @@ from numpy.typing import ArrayLike
 
 from fepg.gradients import GradientEstimate, LikelihoodRatio, parameter_noise_score, step_costs
 from fepg.sde import SeedLike
-from fepg.sde.checks import count, finite, nonnegative, positive
+from fepg.sde.checks import count, finite, flag, nonnegative, positive
 from fepg.sde.checks import seed as check_seed
 from fepg.systems import closed_loop_rollout
 from fepg.tasks import TrackingTask
@@ -225,6 +225,7 @@ def run_reinforce(
     step_size = nonnegative(step_size, "step_size")
     n_updates = count(n_updates, "n_updates")
     steps = count(task.lap_steps if episode_steps is None else episode_steps, "episode_steps")
+    resets, common_noise = flag(resets, "resets"), flag(common_noise, "common_noise")
     s = task.start_state(s0)
     rng = np.random.default_rng(check_seed(seed))
     thetas = [theta]
