@@ -299,7 +299,7 @@ CASES = [
     ),
     pytest.param(
         lambda tmp: simulate(ou(), [1.0], T, 3, seed=0, record_noise="no"),
-        TypeError,
+        ValueError,
         r"record_noise must be True or False, got 'no'",
         id="sde-record-noise-string",
     ),
@@ -543,7 +543,7 @@ CASES = [
     ),
     pytest.param(
         lambda tmp: via_point_task(causal="yes"),
-        TypeError,
+        ValueError,
         r"causal must be True or False, got 'yes'",
         id="tasks-via-causal-string",
     ),

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike, root_seed
-from fepg.sde.checks import count, finite_array, positive
+from fepg.sde.checks import count, finite_array, flag, positive
 
 from ._estimators import GradientEstimate
 
@@ -83,8 +83,7 @@ def central_difference_seeds(
         (seed of θ + h e_j, seed of θ − h e_j) for each j.
     """
     p = count(n_parameters, "n_parameters")
-    if not isinstance(common, (bool, np.bool_)):
-        raise ValueError(f"common must be a bool, got {common!r}")
+    common = flag(common, "common")
     root = root_seed(seed)
     if common:
         shared = root.spawn(1)[0]

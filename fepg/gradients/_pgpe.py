@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import finite_array
+from fepg.sde.checks import finite_array, flag
 
 from ._estimators import GradientEstimate
 
@@ -71,8 +71,7 @@ def pgpe_parameters(
     eps = finite_array(noise, "noise")
     if eps.ndim != 2 or eps.shape[1] != mu.size:
         raise ValueError(f"noise must have shape (K, {mu.size}), got shape {eps.shape}")
-    if not isinstance(symmetric, (bool, np.bool_)):
-        raise ValueError(f"symmetric must be a bool, got {symmetric!r}")
+    flag(symmetric, "symmetric")
     plus = mu + sd * eps
     if not symmetric:
         return plus
@@ -98,8 +97,7 @@ class PGPE:
     baseline: Literal["leave_one_out", "mean", "none"] = "leave_one_out"
 
     def __post_init__(self) -> None:
-        if not isinstance(self.symmetric, (bool, np.bool_)):
-            raise ValueError(f"symmetric must be a bool, got {self.symmetric!r}")
+        flag(self.symmetric, "symmetric")
         if self.baseline not in PGPE_BASELINES:
             raise ValueError(f"baseline must be one of {PGPE_BASELINES}, got {self.baseline!r}")
 

@@ -100,7 +100,7 @@ def flag(value: Any, name: str) -> bool:
     bool
     """
     if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be True or False, got {value!r}")
+        raise ValueError(f"{name} must be True or False, got {value!r}")
     return bool(value)
 
 
@@ -157,7 +157,10 @@ def finite_array(value: ArrayLike, name: str) -> NDArray[np.float64]:
     ndarray
         A new float array (never a view of ``value``).
     """
-    arr = np.array(value, dtype=float)
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, got {value!r:.80}") from None
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
     return arr
