@@ -31,6 +31,7 @@ from fepg.primitives import LimitCycle, PointAttractor, gaussian_basis, gaussian
 from fepg.sde import (
     FileFormatError,
     JumpDiffusion,
+    Noise,
     NonFiniteError,
     Paths,
     PoissonJumps,
@@ -96,11 +97,30 @@ class FewRowsFeatures:
         return np.zeros((*np.shape(t), 4))
 
 
-def tracking_task_with(features):
+class ArmLikeFeatures(FewRowsFeatures):
+    """A feature map that gets the batch right."""
+
+    def __call__(self, t, s):
+        return np.zeros((*np.shape(s)[:-1], 7))
+
+
+def tracking_task_with(features, **kw):
     return TrackingTask(
         "arm", arm(), features, ARM_SIGN_MATRIX, ARM_STATE_WEIGHTS, np.zeros(2), 5,
-        np.zeros((7, 2)), 10,
+        np.zeros((7, 2)), 10, **kw,
     )  # fmt: skip
+
+
+class ShrinkingStep:
+    """A step rule whose update loses entries of θ."""
+
+    uses_noiseless_cost = False
+
+    def init(self):
+        return {}
+
+    def update(self, state, theta, gradient, cost_at_theta, evaluate):
+        return theta[:3], state, 0.0, None
 
 
 def wrong_gradient(cost, score, cost_grad):
@@ -296,6 +316,14 @@ CASES = [
         ValueError,
         r"factor must be an int >= 1, got True",
         id="sde-coarsen-bool",
+    ),
+    pytest.param(
+        lambda tmp: simulate(
+            ou(), [1.0], T, noise=Noise(T, np.full((3, 10, 1), np.nan), np.zeros((3, 10, 0), int))
+        ),
+        ValueError,
+        r"noise\.dW contains NaN or inf",
+        id="sde-replayed-noise-nan",
     ),
     pytest.param(
         lambda tmp: simulate(ou(), [1.0], T, 3, seed=0, record_noise="no"),
@@ -566,7 +594,25 @@ CASES = [
         r"\(1, 7\)",
         id="tasks-features-fewer-rows",
     ),
+    pytest.param(
+        lambda tmp: tracking_task_with(ArmLikeFeatures(), feedforward=lambda t: np.zeros((2, 3))),
+        ValueError,
+        r"feedforward \(of 2 times\) must return an array of shape \(2, 2\), got shape \(2, 3\)",
+        id="tasks-feedforward-shape",
+    ),
     # fepg.train
+    pytest.param(
+        lambda tmp: train(
+            FreeEnergy(),
+            via_point_task(n_rollouts=2),
+            np.zeros(10),
+            n_updates=1,
+            step=ShrinkingStep(),
+        ),
+        ValueError,
+        r"step\.update returned theta of shape \(3,\); theta has shape \(10,\)",
+        id="train-step-rule-shrinks-theta",
+    ),
     pytest.param(
         lambda tmp: train(
             wrong_gradient,

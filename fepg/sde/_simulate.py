@@ -495,6 +495,10 @@ def _check_noise(noise, grid, dims, k_total, needs_iterated, method) -> None:
         raise ValueError(
             f"noise.dN must have shape {(*expected[:2], dims.q)} (K, N, q), got {noise.dN.shape}"
         )
+    if not np.all(np.isfinite(noise.dW)):
+        raise ValueError("noise.dW contains NaN or inf")
+    if noise.dN.size and (noise.dN.dtype.kind not in "iu" or noise.dN.min() < 0):
+        raise ValueError("noise.dN must hold counts: integers >= 0")
     if dims.q and noise.events is None:
         raise ValueError("the model has jumps but the noise has no jump events")
     if needs_iterated and noise.I is None:

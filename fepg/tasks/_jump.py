@@ -38,6 +38,8 @@ def jump_success_rate(
     -------
     float
     """
+    if not isinstance(toy, JumpToy):
+        raise TypeError(f"toy must be a JumpToy, got {type(toy).__name__}")
     th = parameters(theta, (toy.n_features,))
     sb, _ = toy.check_states(states)
     return float(np.mean(toy.outcome(sb, toy.features(sb) @ th, seed=seed) == JUMP_SUCCESS))

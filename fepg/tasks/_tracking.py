@@ -118,6 +118,8 @@ class TrackingTask:
         output_array(
             self.features(np.zeros(2), np.stack([s0, s0])), (2, d), "features (of K = 2 states)"
         )
+        if self.feedforward is not None:
+            output_array(self.feedforward(np.zeros(2)), (2, m), "feedforward (of 2 times)")
         if theta.shape != (d, m):
             raise ValueError(f"theta0 must have shape (d, m) = ({d}, {m}), got {theta.shape}")
         mask = boolean_mask(self.mask, theta.shape)
@@ -166,7 +168,8 @@ class TrackingTask:
             ``features.targets`` at the N + 1 times.
         """
         times = finite(t0, "t0") + self.dt * np.arange(count(n_steps, "n_steps") + 1)
-        return np.asarray(self.features.targets(times), dtype=float)
+        shape = (times.size, self.system.n_states)
+        return output_array(self.features.targets(times), shape, "features.targets")
 
     def start_state(self, s0: ArrayLike | None = None) -> NDArray[np.float64]:
         """A start state (n,), checked finite; :attr:`s0` when ``s0`` is None."""

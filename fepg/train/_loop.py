@@ -306,8 +306,8 @@ def train(
             _count[0] += 1
             return task.noiseless_cost(candidate)
 
-        theta, state, step_size, new_cost = step.update(
-            state, theta, estimate.gradient, cost_at_theta, evaluate
+        theta, state, step_size, new_cost = _step(
+            step, state, theta, estimate.gradient, cost_at_theta, evaluate
         )
         used += evaluations[0]
         cost_at_theta = task.noiseless_cost(theta) if new_cost is None else new_cost
@@ -364,6 +364,23 @@ def _estimate(estimator, batch, shape) -> GradientEstimate:
     if not np.all(np.isfinite(gradient)):
         raise ValueError("estimator returned a gradient holding NaN or inf")
     return estimate
+
+
+def _step(step, state, theta, gradient, cost_at_theta, evaluate):
+    """The step rule's update, its new θ checked (O(P)): the shape of θ, finite."""
+    out = step.update(state, theta, gradient, cost_at_theta, evaluate)
+    if not (isinstance(out, tuple) and len(out) == 4):
+        raise TypeError(
+            f"step.update must return (theta, state, step_size, cost), got {type(out).__name__}"
+        )
+    new = np.asarray(out[0], dtype=float)
+    if new.shape != theta.shape or not np.all(np.isfinite(new)):
+        raise ValueError(
+            f"step.update returned theta of shape {new.shape}"
+            f"{'' if new.shape != theta.shape else ' holding NaN or inf'}; theta has shape "
+            f"{theta.shape}"
+        )
+    return new, *out[1:]
 
 
 def _config_difference(saved: str, config: str) -> str:

@@ -48,11 +48,22 @@ class _RecordingPolicy:
 
 def _closed_loop_a(features, theta, s, a, b, t0, dt):
     """``A_k + B_k θᵀ ∂φ/∂s`` with a constant or (``state_jacobian_varies``) per-step ∂φ/∂s."""
+    d, n = theta.shape[0], a.shape[-1]
     if getattr(features, "state_jacobian_varies", False):
         times = t0 + dt * np.arange(a.shape[0])
         dphi = np.asarray(features.state_jacobian(times, s))  # (T, d, n)
+        if dphi.shape != (a.shape[0], d, n):  # O(1), once per window
+            raise ValueError(
+                f"features.state_jacobian(times, states) must return shape "
+                f"({a.shape[0]}, {d}, {n}) (T, d, n), got {dphi.shape}"
+            )
         return a + b @ np.einsum("dm,tdn->tmn", theta, dphi)
-    return a + b @ (theta.T @ features.state_jacobian())
+    dphi = np.asarray(features.state_jacobian())
+    if dphi.shape != (d, n):
+        raise ValueError(
+            f"features.state_jacobian() must return shape ({d}, {n}), got {dphi.shape}"
+        )
+    return a + b @ (theta.T @ dphi)
 
 
 def _window_gradient(task, estimator, theta, window, t0, prev=None) -> NDArray[np.float64]:
