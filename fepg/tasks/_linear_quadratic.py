@@ -545,6 +545,44 @@ class LinearQuadraticTask:
             noise,
         )
 
+    # -- the ask/tell interface (fepg.train.optimize) -----------------------------------
+
+    def costs(self, thetas: ArrayLike, seed: SeedLike = None) -> NDArray[np.float64]:
+        """The total cost of one noisy rollout per gain (``rollouts(k, K, seed).cost``).
+
+        Parameters
+        ----------
+        thetas : array_like, shape (K, 1)
+            One gain k per rollout (P = 1).
+        seed : int, Generator, SeedSequence or None
+            Seed of :meth:`draw_noise`: every rollout its own draws.
+
+        Returns
+        -------
+        ndarray, shape (K,)
+        """
+        th = finite_array(thetas, "thetas")
+        if th.ndim != 2 or th.shape[0] < 1 or th.shape[1] != 1:
+            raise ValueError(f"thetas must have shape (K, 1) (one gain per row), got {th.shape}")
+        return self.rollouts(th[:, 0], th.shape[0], seed).cost
+
+    def noiseless_cost(self, theta: ArrayLike) -> float:
+        """The exact expected cost J(k) of θ = (k,): the closed form, without sampling noise.
+
+        Parameters
+        ----------
+        theta : array_like, shape (1,)
+            The gain.
+
+        Returns
+        -------
+        float
+        """
+        th = finite_array(theta, "theta")
+        if th.shape != (1,):
+            raise ValueError(f"theta must have shape (1,) (the gain), got shape {th.shape}")
+        return float(self.cost(th[0]))
+
 
 def linear_quadratic_task(**settings: Any) -> LinearQuadraticTask:
     """The LQ test problem with defaults: a stable optimum well inside the search range.

@@ -1,0 +1,194 @@
+r"""The ask/tell interface of the parameter-space policy-search family (DESIGN.md §7).
+
+A parameter-space method, in the style of ``cma``, is an object that
+
+- ``ask() -> thetas (K, P)``: proposes K parameter vectors, one rollout each;
+- ``tell(thetas (K, P), costs (K,)) -> dict``: updates its search distribution from
+  the total cost of each of those rollouts and returns the update's diagnostics (a
+  flat dict of floats, the same keys at every update; :func:`fepg.train.optimize`
+  records them in the history);
+- ``mean`` (P,): its current estimate of θ; ``n_rollouts``: K, the rows of every ask.
+
+A method takes a ``seed`` (int, Generator, SeedSequence or None) at construction and
+draws its samples from its own Generator only, so the same seed gives the same run.
+Its settings are keyword-only and checked at construction with :mod:`fepg.sde.checks`;
+an unknown option is a ``TypeError`` naming it.
+
+The Gaussian search distribution N(μ, Σ) shared by :class:`CEM`, :class:`PIBB` and
+:class:`EpisodicREPS` samples θ_i = μ + Σ^{1/2} ε_i, ε_i ~ N(0, I) (Σ^{1/2} the symmetric
+square root; ``std`` for a diagonal Σ).
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fepg.sde import SeedLike, root_seed
+from fepg.sde.checks import count, finite_array, nonnegative
+
+__all__ = ["COVARIANCES", "AskTell"]
+
+COVARIANCES: tuple[str, ...] = ("diagonal", "full")
+"""The covariance shapes of the Gaussian search distributions."""
+
+
+@runtime_checkable
+class AskTell(Protocol):
+    """A parameter-space method: :class:`CEM`, :class:`PIBB`, :class:`EpisodicREPS`,
+    :class:`CMAES`, :class:`ParameterGradient`."""
+
+    n_rollouts: int
+
+    @property
+    def mean(self) -> NDArray[np.float64]:
+        """The current estimate of θ, shape (P,)."""
+        ...
+
+    def ask(self) -> NDArray[np.float64]:
+        """The K parameter vectors to evaluate next, shape (K, P)."""
+        ...
+
+    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
+        """Update from the total cost of one rollout per row of ``thetas``.
+
+        Parameters
+        ----------
+        thetas : array_like, shape (K, P)
+            The parameters evaluated (those of the last :meth:`ask`).
+        costs : array_like, shape (K,)
+            The total cost of each one's rollout.
+
+        Returns
+        -------
+        dict of str to float
+            The update's diagnostics (``"step_size"``, ``"grad_norm"``, ``"std"`` ...).
+        """
+        ...
+
+
+def generator(seed: SeedLike) -> np.random.Generator:
+    """The method's own Generator (PCG64) from any seed-like value."""
+    return np.random.Generator(np.random.PCG64(root_seed(seed)))
+
+
+def start(theta0: ArrayLike, std0: ArrayLike) -> tuple[NDArray, NDArray]:
+    """θ₀ (P,) and σ₀ (P,) checked: finite, P >= 1, σ₀ > 0 in every entry."""
+    mu = finite_array(theta0, "theta0")
+    if mu.ndim != 1 or mu.size < 1:
+        raise ValueError(f"theta0 must have shape (P,) with P >= 1, got shape {mu.shape}")
+    sd = finite_array(std0, "std0")
+    if sd.ndim == 0:
+        sd = np.full(mu.shape, float(sd))
+    if sd.shape != mu.shape:
+        raise ValueError(f"std0 must be a number or have shape {mu.shape}, got shape {sd.shape}")
+    if np.any(sd <= 0):
+        raise ValueError(f"std0 must be > 0 in every entry, got {sd.tolist()}")
+    return mu, sd
+
+
+def told(
+    thetas: ArrayLike, costs: ArrayLike, n_rollouts: int, n_params: int
+) -> tuple[NDArray, NDArray]:
+    """``thetas`` (K, P) and ``costs`` (K,) checked finite and of the method's K and P."""
+    th = finite_array(thetas, "thetas")
+    if th.shape != (n_rollouts, n_params):
+        raise ValueError(
+            f"thetas must have shape ({n_rollouts}, {n_params}) (n_rollouts, P), "
+            f"got shape {th.shape}"
+        )
+    c = finite_array(costs, "costs")
+    if c.shape != (n_rollouts,):
+        raise ValueError(f"costs must have shape ({n_rollouts},), got shape {c.shape}")
+    return th, c
+
+
+def min_std_bound(min_std: ArrayLike, n_params: int) -> NDArray[np.float64]:
+    """The lower bound of the standard deviations, (P,), each >= 0."""
+    if np.ndim(min_std) == 0:
+        return np.full(n_params, nonnegative(min_std, "min_std"))
+    sd = finite_array(min_std, "min_std")
+    if sd.shape != (n_params,) or np.any(sd < 0):
+        raise ValueError(
+            f"min_std must be a number >= 0 or ({n_params},) numbers >= 0, got {min_std!r}"
+        )
+    return sd
+
+
+class GaussianSearch:
+    """The Gaussian N(μ, Σ) shared by CEM, PI^BB and episodic REPS (not exported).
+
+    Parameters
+    ----------
+    theta0 : array_like, shape (P,)
+        μ₀.
+    std0 : float or array_like, shape (P,)
+        Σ₀ = diag(std0²), every entry > 0.
+    n_rollouts : int
+        K >= 2 samples per ask.
+    covariance : {"diagonal", "full"}
+        The shape of Σ.
+    seed : int, Generator, SeedSequence or None
+        Seed of the method's own Generator.
+    """
+
+    def __init__(
+        self,
+        theta0: ArrayLike,
+        std0: ArrayLike,
+        n_rollouts: int,
+        covariance: Literal["diagonal", "full"],
+        seed: SeedLike,
+    ) -> None:
+        mu, sd = start(theta0, std0)
+        self.n_rollouts = count(n_rollouts, "n_rollouts", minimum=2)
+        if covariance not in COVARIANCES:
+            raise ValueError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")
+        self.covariance = covariance
+        self._mean = mu
+        self._cov = np.diag(sd**2)
+        self._rng = generator(seed)
+
+    @property
+    def n_params(self) -> int:
+        """P, the number of parameters."""
+        return int(self._mean.size)
+
+    @property
+    def mean(self) -> NDArray[np.float64]:
+        """μ, shape (P,) (a copy)."""
+        return self._mean.copy()
+
+    @property
+    def cov(self) -> NDArray[np.float64]:
+        """Σ, shape (P, P) (a copy; diagonal when ``covariance="diagonal"``)."""
+        return self._cov.copy()
+
+    @property
+    def std(self) -> NDArray[np.float64]:
+        """The standard deviations √Σ_jj, shape (P,)."""
+        return np.sqrt(np.diag(self._cov))
+
+    def ask(self) -> NDArray[np.float64]:
+        """K samples θ_i = μ + Σ^{1/2} ε_i, shape (K, P)."""
+        eps = self._rng.standard_normal((self.n_rollouts, self.n_params))
+        if self.covariance == "diagonal":
+            return self._mean + eps * self.std
+        lam, vec = np.linalg.eigh(self._cov)
+        root = (vec * np.sqrt(np.maximum(lam, 0.0))) @ vec.T
+        return self._mean + eps @ root
+
+    def _set(self, mean: NDArray, cov: NDArray, min_var: NDArray | None = None) -> None:
+        """New μ and Σ (symmetrised, diagonal kept when diagonal, variances >= ``min_var``)."""
+        cov = (cov + cov.T) / 2
+        if self.covariance == "diagonal":
+            cov = np.diag(np.diag(cov))
+        if min_var is not None:
+            d = np.diag(cov)
+            cov = cov + np.diag(np.maximum(min_var - d, 0.0))
+        self._mean, self._cov = mean, cov
+
+    def _diagnostics(self) -> dict[str, float]:
+        return {"std": float(np.sqrt(np.mean(np.diag(self._cov))))}
