@@ -9,31 +9,54 @@
 - Parameter-space REINFORCE on a tracking task: :func:`reinforce_gradient`,
   :func:`run_reinforce` (with or without resets) and :func:`run_reinforce_online`.
 - The quadruped jump's H = 1 sign rule: :func:`jump_sign_update`, :func:`learn_jump`.
+- Parameter-space methods on one ask/tell interface (:class:`AskTell`), run by
+  :func:`optimize` on a :class:`CostTask`: :class:`CEM`, :class:`PIBB`,
+  :class:`EpisodicREPS`, :class:`CMAES` (needs ``cma``) and :class:`ParameterGradient`
+  (PGPE).
 
 The protocols of what the loops accept (system, feature map, task, step rule) are
 :class:`System`, :class:`FeatureMap`, :class:`RolloutTask` and :class:`StepRule`.
 Every closed-loop rollout goes through :func:`fepg.systems.closed_loop_rollout`.
 """
 
+from ._ask_tell import COVARIANCES, AskTell
+from ._cem import CEM
+from ._cmaes import CMAES
 from ._jump import jump_sign_update, learn_jump
 from ._loop import FixedStep, LineSearch, train
+from ._optimize import CostTask, optimize
+from ._parameter_gradient import ParameterGradient
 from ._pgsd import run_episodic, run_online
+from ._pibb import PIBB, PIBB_COVARIANCE_UPDATES, pibb_weights
 from ._protocols import Estimator, FeatureMap, RolloutTask, StepRule, System
 from ._reinforce import reinforce_gradient, run_reinforce, run_reinforce_online
+from ._reps import EpisodicREPS, reps_weights
 from ._result import LearningResult
 
 __all__ = [
+    "CEM",
+    "CMAES",
+    "COVARIANCES",
+    "PIBB",
+    "PIBB_COVARIANCE_UPDATES",
+    "AskTell",
+    "CostTask",
+    "EpisodicREPS",
     "Estimator",
     "FeatureMap",
     "FixedStep",
     "LearningResult",
     "LineSearch",
+    "ParameterGradient",
     "RolloutTask",
     "StepRule",
     "System",
     "jump_sign_update",
     "learn_jump",
+    "optimize",
+    "pibb_weights",
     "reinforce_gradient",
+    "reps_weights",
     "run_episodic",
     "run_online",
     "run_reinforce",

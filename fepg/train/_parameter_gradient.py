@@ -1,0 +1,146 @@
+r"""Gradient descent on the Gaussian-smoothed cost, on the ask/tell interface (PGPE).
+
+Sehnke et al., "Parameter-exploring policy gradients" (2010). Each update samples
+θ_i = μ + σ ∘ ε_i, ε_i ~ N(0, I) (with ``PGPE(symmetric=True)`` the pairs μ ± σ ∘ ε_i,
+all the + rows first), estimates (∇_μ J_σ, ∇_σ J_σ) of J_σ(μ, σ) = E_ε[J(μ + σ ∘ ε)]
+with :class:`fepg.gradients.PGPE` and steps::
+
+    μ' = μ − α_i g_μ,          α_i = α / (1 + decay · i)   (i = updates so far)
+    σ' = max(σ − α_σ g_σ, min_std, 1e-12)                  (σ fixed when α_σ = 0)
+
+Defaults: α_σ = 0 (σ fixed, as the plain "parameter-space" gradient), decay = 0 and
+K = 20 rollouts per update are settings of this package; α has no default (its scale
+is the problem's).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fepg.gradients import PGPE
+from fepg.sde import SeedLike
+from fepg.sde.checks import count, nonnegative, positive
+
+from ._ask_tell import generator, min_std_bound, start, told
+
+__all__ = ["ParameterGradient"]
+
+
+class ParameterGradient:
+    """PGPE's gradient of the smoothed cost, followed with a (decaying) fixed step.
+
+    Parameters
+    ----------
+    estimator : fepg.gradients.PGPE
+        The estimator (its ``symmetric`` decides the sampling; its ``baseline``).
+    theta0 : array_like, shape (P,)
+        μ₀, the start.
+    std0 : float or array_like, shape (P,)
+        σ₀ > 0 in every entry.
+    step_size : float
+        α > 0 of the mean's step.
+    n_rollouts : int
+        K >= 2 rollouts per update (even when symmetric: K/2 pairs); default 20.
+    decay : float
+        >= 0; α_i = α / (1 + decay · i); default 0.
+    std_step_size : float
+        α_σ >= 0 of the σ step; default 0 (σ fixed).
+    min_std : float or array_like, shape (P,)
+        Lower bound >= 0 of σ when it is stepped; default 0.
+    seed : int, Generator, SeedSequence or None
+        Seed of the method's own Generator.
+    """
+
+    def __init__(
+        self,
+        estimator: PGPE,
+        theta0: ArrayLike,
+        std0: ArrayLike,
+        *,
+        step_size: float,
+        n_rollouts: int = 20,
+        decay: float = 0.0,
+        std_step_size: float = 0.0,
+        min_std: ArrayLike = 0.0,
+        seed: SeedLike = None,
+    ) -> None:
+        if not isinstance(estimator, PGPE):
+            raise TypeError(
+                f"estimator must be a fepg.gradients.PGPE, got {type(estimator).__name__}"
+            )
+        self.estimator = estimator
+        self._mean, self._std = start(theta0, std0)
+        self.step_size = positive(step_size, "step_size")
+        self.n_rollouts = count(n_rollouts, "n_rollouts", minimum=2)
+        if estimator.symmetric and self.n_rollouts % 2:
+            raise ValueError(
+                f"n_rollouts must be even with a symmetric PGPE (pairs), got {n_rollouts!r}"
+            )
+        self.decay = nonnegative(decay, "decay")
+        self.std_step_size = nonnegative(std_step_size, "std_step_size")
+        self.min_std = min_std_bound(min_std, self._mean.size)
+        self._rng = generator(seed)
+        self._updates = 0
+
+    def __repr__(self) -> str:
+        return (
+            f"ParameterGradient({self.estimator!r}, step_size={self.step_size}, "
+            f"n_rollouts={self.n_rollouts}, decay={self.decay}, "
+            f"std_step_size={self.std_step_size}, min_std={self.min_std.tolist()})"
+        )
+
+    @property
+    def mean(self) -> NDArray[np.float64]:
+        """μ, shape (P,) (a copy)."""
+        return self._mean.copy()
+
+    @property
+    def std(self) -> NDArray[np.float64]:
+        """σ, shape (P,) (a copy)."""
+        return self._std.copy()
+
+    def ask(self) -> NDArray[np.float64]:
+        """θ_i = μ + σ ∘ ε_i (symmetric: μ + σ ∘ ε_i, then μ − σ ∘ ε_i), shape (K, P)."""
+        p = self._mean.size
+        if self.estimator.symmetric:
+            eps = self._rng.standard_normal((self.n_rollouts // 2, p))
+            return np.vstack([self._mean + self._std * eps, self._mean - self._std * eps])
+        return self._mean + self._std * self._rng.standard_normal((self.n_rollouts, p))
+
+    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
+        """One gradient step (module docstring); ε is recovered from ``thetas``.
+
+        Parameters
+        ----------
+        thetas : array_like, shape (K, P)
+            The parameters evaluated (symmetric: the + rows, then the − rows).
+        costs : array_like, shape (K,)
+            Their rollouts' total costs.
+
+        Returns
+        -------
+        dict of str to float
+            ``"step_size"`` (α_i), ``"grad_norm"`` (‖g_μ‖) and ``"std"`` (root mean
+            square of σ).
+        """
+        th, c = told(thetas, costs, self.n_rollouts, self._mean.size)
+        if self.estimator.symmetric:
+            half = self.n_rollouts // 2
+            eps = (th[:half] - th[half:]) / (2 * self._std)
+            c = np.stack([c[:half], c[half:]], axis=1)
+        else:
+            eps = (th - self._mean) / self._std
+        g = self.estimator(c, eps, self._std).gradient
+        p = self._mean.size
+        alpha = self.step_size / (1.0 + self.decay * self._updates)
+        self._mean = self._mean - alpha * g[:p]
+        if self.std_step_size > 0:
+            self._std = np.maximum(self._std - self.std_step_size * g[p:], self.min_std)
+            self._std = np.maximum(self._std, 1e-12)
+        self._updates += 1
+        return {
+            "step_size": alpha,
+            "grad_norm": float(np.linalg.norm(g[:p])),
+            "std": float(np.sqrt(np.mean(self._std**2))),
+        }

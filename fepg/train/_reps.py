@@ -1,0 +1,177 @@
+r"""Episodic REPS (Peters, Mülling & Altün 2010): a KL-bounded reweighting of samples.
+
+Relative entropy policy search, in the episodic (parameter-space) form of Deisenroth,
+Neumann & Peters, "A survey on policy search for robotics" (2013). Each update samples
+θ_i ~ N(μ, Σ), i = 1..K, with costs J_i, and finds the distribution p over the
+samples of lowest expected cost whose relative entropy to the sampling distribution q
+(uniform on the samples) is at most ε::
+
+    min_p Σ_i p_i J_i   subject to   KL(p ‖ q) = Σ_i p_i log(K p_i) <= ε,   Σ_i p_i = 1.
+
+Its solution is p_i = w_i ∝ exp(−(J_i − min J)/η), the temperature η > 0 minimising
+the dual (c_i = J_i − min J >= 0; the constant min J is dropped)::
+
+    g(η) = η ε + η log( (1/K) Σ_i exp(−c_i / η) ),      g′(η) = ε − KL(w_η ‖ q),
+
+so at the minimiser KL(w ‖ q) = ε. g is convex; it is minimised in log η by bounded
+Brent (``scipy.optimize.minimize_scalar``, xatol 1e-10) on the costs scaled to [0, 1],
+between η̃ = 1e-12 and η̃ = 2/ε (where KL <= 1/η̃ < ε). When ε >= log(K / #argmin J),
+the KL of the greedy weights, the bound does not bind and the weights are greedy.
+The new Gaussian is the weighted maximum-likelihood fit::
+
+    μ' = Σ_i w_i θ_i,      Σ' = Σ_i w_i (θ_i − μ')(θ_i − μ')ᵀ / (1 − Σ_i w_i²)
+
+(the weighted covariance with the bias correction for weights summing to 1; diagonal
+part only when diagonal; every variance then at least ``min_std²``).
+
+ε → 0 does not move the mean: η → ∞ and w → uniform, and since KL(w ‖ q) <= ε,
+Pinsker's inequality bounds ‖w − q‖₁ <= √(2ε), so |μ' − θ̄| <= √(2ε) max_i |θ_i − θ̄|
+(θ̄ the sample mean), entry by entry.
+
+Defaults (settings of this package; the paper fixes none): ε = 0.5, K = 20, min_std = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize_scalar
+from scipy.special import logsumexp
+
+from fepg.sde import SeedLike
+from fepg.sde.checks import finite_array, positive
+
+from ._ask_tell import GaussianSearch, min_std_bound, told
+
+__all__ = ["EpisodicREPS", "reps_weights"]
+
+_ETA_MIN = 1e-12
+
+
+def _kl_to_uniform(w: NDArray[np.float64]) -> float:
+    nz = w > 0
+    return float(np.sum(w[nz] * np.log(w.size * w[nz])))
+
+
+def reps_weights(costs: ArrayLike, epsilon: float) -> tuple[NDArray[np.float64], float]:
+    """The REPS weights w ∝ exp(−(J − min J)/η), η minimising the dual (module docstring).
+
+    Parameters
+    ----------
+    costs : array_like, shape (K,)
+        J_i, finite, K >= 1.
+    epsilon : float
+        ε > 0, the bound of KL(w ‖ uniform).
+
+    Returns
+    -------
+    weights : ndarray, shape (K,)
+        Summing to 1; uniform when all costs are equal, greedy when the bound does not
+        bind (ε >= log(K / #argmin J)).
+    eta : float
+        The temperature η in cost units (inf for equal costs, 0 for greedy weights).
+    """
+    c = finite_array(costs, "costs")
+    if c.ndim != 1 or c.size < 1:
+        raise ValueError(f"costs must have shape (K,) with K >= 1, got shape {c.shape}")
+    eps = positive(epsilon, "epsilon")
+    k = c.size
+    span = float(c.max() - c.min())
+    if span == 0:
+        return np.full(k, 1.0 / k), math.inf
+    x = (c - c.min()) / span
+    best = x == 0
+    if eps >= math.log(k / best.sum()):
+        return best / best.sum(), 0.0
+
+    def dual(log_eta: float) -> float:
+        eta = math.exp(log_eta)
+        return eta * eps + eta * (logsumexp(-x / eta) - math.log(k))
+
+    res = minimize_scalar(
+        dual,
+        bounds=(math.log(_ETA_MIN), math.log(2.0 / eps)),
+        method="bounded",
+        options={"xatol": 1e-10},
+    )
+    eta = math.exp(res.x)
+    logw = -x / eta
+    w = np.exp(logw - logsumexp(logw))
+    return w, eta * span
+
+
+class EpisodicREPS(GaussianSearch):
+    """Episodic REPS: KL-bounded weights of the samples, then a weighted Gaussian fit.
+
+    Parameters
+    ----------
+    theta0 : array_like, shape (P,)
+        μ₀, the start.
+    std0 : float or array_like, shape (P,)
+        Σ₀ = diag(std0²), every entry > 0.
+    n_rollouts : int
+        K >= 2 samples (rollouts) per update; default 20.
+    epsilon : float
+        ε > 0, the bound of KL(w ‖ uniform); default 0.5.
+    min_std : float or array_like, shape (P,)
+        Lower bound >= 0 of every standard deviation after an update; default 0.
+    covariance : {"diagonal", "full"}
+        The shape of Σ; default ``"diagonal"``.
+    seed : int, Generator, SeedSequence or None
+        Seed of the method's own Generator.
+    """
+
+    def __init__(
+        self,
+        theta0: ArrayLike,
+        std0: ArrayLike,
+        *,
+        n_rollouts: int = 20,
+        epsilon: float = 0.5,
+        min_std: ArrayLike = 0.0,
+        covariance: Literal["diagonal", "full"] = "diagonal",
+        seed: SeedLike = None,
+    ) -> None:
+        super().__init__(theta0, std0, n_rollouts, covariance, seed)
+        self.epsilon = positive(epsilon, "epsilon")
+        self.min_std = min_std_bound(min_std, self.n_params)
+
+    def __repr__(self) -> str:
+        return (
+            f"EpisodicREPS(n_rollouts={self.n_rollouts}, epsilon={self.epsilon}, "
+            f"min_std={self.min_std.tolist()}, covariance={self.covariance!r})"
+        )
+
+    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
+        """The KL-bounded weights and the weighted maximum-likelihood Gaussian.
+
+        Parameters
+        ----------
+        thetas : array_like, shape (K, P)
+            The samples evaluated.
+        costs : array_like, shape (K,)
+            Their rollouts' total costs.
+
+        Returns
+        -------
+        dict of str to float
+            ``"std"`` (root mean square of the new standard deviations), ``"eta"`` (η),
+            ``"kl"`` (KL(w ‖ uniform), at most ε up to the optimiser's tolerance) and
+            ``"ess"`` (1 / Σ w_i²).
+        """
+        th, c = told(thetas, costs, self.n_rollouts, self.n_params)
+        w, eta = reps_weights(c, self.epsilon)
+        mean = w @ th
+        dev = th - mean
+        sq = float(w @ w)
+        cov = (dev.T * w) @ dev / (1 - sq) if sq < 1 else np.zeros_like(self._cov)
+        self._set(mean, cov, self.min_std**2)
+        return {
+            **self._diagnostics(),
+            "eta": eta,
+            "kl": _kl_to_uniform(w),
+            "ess": 1.0 / sq,
+        }
