@@ -1,0 +1,302 @@
+"""The parameter-space policy-search family on the ask/tell interface, on the LQ task.
+
+Tolerance. The default LQ task (``linear_quadratic_task()``) has k* ≈ −1.511,
+J(k*) ≈ 2.255, curvature J''(k*) ≈ 1.42, and the total cost of one rollout at k* has a
+standard deviation ≈ 1.39 (start, exploration and system noise). At |k − k*| = 0.15|k*|
+≈ 0.227 the excess cost ½ J'' δ² ≈ 0.036 is 1.6 % of J* and 1/39 of one rollout's
+noise, so telling such a k from k* by its costs takes about (1.39/0.036)² ≈ 1500
+rollouts: the tolerance below is what a few thousand rollouts can resolve. The
+methods see only their own noisy rollouts, so with a floor on the exploration their
+mean ends in a stationary spread around k*; each test checks the final mean of seeds
+0..9 and asks for at least 9 of 10 within the tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from fepg.gradients import PGPE
+from fepg.tasks import linear_quadratic_task
+from fepg.train import (
+    CEM,
+    CMAES,
+    PIBB,
+    AskTell,
+    EpisodicREPS,
+    ParameterGradient,
+    optimize,
+    pibb_weights,
+    reps_weights,
+)
+
+TASK = linear_quadratic_task()
+K_STAR = TASK.optimal_gain()
+TOL = 0.15 * abs(K_STAR)
+SEEDS = range(10)
+
+# name: (make(seed) -> method, rollout budget). Ranking methods start at k0 = 0 with
+# std0 = 1; the gradient method at k0 = −0.5 (near k = 0, the edge of closed-loop
+# stability a + b k = 1, the sampled gradient is too large and noisy for a fixed step).
+METHODS = {
+    "CEM": (
+        lambda s: CEM([0.0], 1.0, n_rollouts=20, smoothing=0.05, extra_std=0.1, seed=s),
+        4000,
+    ),
+    "PIBB": (
+        lambda s: PIBB([0.0], 1.0, n_rollouts=100, covariance_update="adapt", min_std=0.4, seed=s),
+        6000,
+    ),
+    "EpisodicREPS": (
+        lambda s: EpisodicREPS([0.0], 1.0, n_rollouts=100, epsilon=0.1, min_std=0.4, seed=s),
+        6000,
+    ),
+    "CMAES": (lambda s: CMAES([0.0], 1.0, n_rollouts=100, seed=s), 10000),
+    "ParameterGradient": (
+        lambda s: ParameterGradient(
+            PGPE(symmetric=True), [-0.5], 0.2, step_size=0.01, n_rollouts=40, seed=s
+        ),
+        6000,
+    ),
+}
+
+
+def needs_cma(name: str) -> None:
+    if name == "CMAES":
+        pytest.importorskip("cma")
+
+
+@pytest.mark.parametrize("name", list(METHODS))
+def test_reaches_the_optimal_gain_on_nine_of_ten_seeds(name):
+    needs_cma(name)
+    make, budget = METHODS[name]
+    errors = []
+    for s in SEEDS:
+        result = optimize(make(s), TASK, max_rollouts=budget, seed=100 + s)
+        assert result.rollouts <= budget
+        errors.append(abs(result.theta[0] - K_STAR))
+    assert sum(e <= TOL for e in errors) >= 9, f"{name}: |k − k*| = {np.round(errors, 3)}"
+
+
+@pytest.mark.parametrize("name", list(METHODS))
+def test_the_same_seeds_give_the_same_history(name):
+    needs_cma(name)
+    make, _ = METHODS[name]
+    a, b = (optimize(make(3), TASK, max_rollouts=600, seed=7) for _ in range(2))
+    np.testing.assert_array_equal(a.thetas, b.thetas)
+    assert set(a.history) == set(b.history)
+    for key in a.history:
+        if key != "seconds":
+            np.testing.assert_array_equal(a.history[key], b.history[key], err_msg=key)
+    c = optimize(make(4), TASK, max_rollouts=600, seed=7)
+    assert not np.array_equal(a.thetas, c.thetas)
+
+
+@pytest.mark.parametrize("name", list(METHODS))
+def test_is_an_ask_tell_method(name):
+    needs_cma(name)
+    method = METHODS[name][0](0)
+    assert isinstance(method, AskTell)
+    thetas = method.ask()
+    assert thetas.shape == (method.n_rollouts, 1)
+    info = method.tell(thetas, TASK.costs(thetas, 0))
+    assert all(isinstance(v, float) for v in info.values())
+    assert method.mean.shape == (1,)
+
+
+def test_optimize_records_the_history():
+    method = CEM([0.0], 1.0, n_rollouts=20, seed=0)
+    result = optimize(method, TASK, max_rollouts=105, seed=0)
+    h = result.history
+    assert result.n_updates == 5 and result.rollouts == 100  # a 6th ask would exceed 105
+    np.testing.assert_array_equal(h["rollouts"], [20, 40, 60, 80, 100])
+    np.testing.assert_array_equal(h["steps"], h["rollouts"] * TASK.n_steps)
+    assert np.all(np.isnan(h["step_size"])) and np.all(np.isnan(h["grad_norm"]))
+    np.testing.assert_allclose(h["cost"], TASK.cost(result.thetas[1:, 0]), rtol=1e-12)
+    np.testing.assert_array_equal(result.costs, h["cost"])
+    assert np.all(np.diff(h["seconds"]) >= 0) and "std" in h
+    unmonitored = optimize(CEM([0.0], 1.0, seed=0), TASK, max_rollouts=40, monitor=False)
+    assert np.all(np.isnan(unmonitored.costs))
+
+
+def test_optimize_mean_cost_is_the_batch_mean():
+    class Recorder:
+        n_rollouts = 4
+        mean = np.array([-1.0])
+
+        def __init__(self):
+            self.told = []
+
+        def ask(self):
+            return np.array([[-1.0], [-1.2], [-1.4], [-0.8]])
+
+        def tell(self, thetas, costs):
+            self.told.append(np.array(costs))
+            return {}
+
+    rec = Recorder()
+    result = optimize(rec, TASK, max_rollouts=8, seed=5)
+    np.testing.assert_allclose(result.history["mean_cost"], [c.mean() for c in rec.told])
+    root = np.random.SeedSequence(5)
+    first = np.random.SeedSequence(root.entropy, spawn_key=(0,))
+    np.testing.assert_array_equal(rec.told[0], TASK.costs(rec.ask(), first))
+
+
+def test_parameter_gradient_reports_its_step():
+    method = ParameterGradient(PGPE(), [-1.0], 0.2, step_size=0.01, decay=1.0, seed=0)
+    h = optimize(method, TASK, max_rollouts=60, seed=0).history
+    np.testing.assert_allclose(h["step_size"], [0.01, 0.005, 0.01 / 3])
+    assert np.all(h["grad_norm"] > 0)
+
+
+# -- the exact limits ----------------------------------------------------------------------
+
+
+def symmetric_samples(mu, spread, half):
+    """2·half samples mirrored about μ: their mean is μ up to rounding."""
+    d = np.random.default_rng(11).standard_normal((half, mu.size)) * spread
+    return np.vstack([mu + d, mu - d])
+
+
+@pytest.mark.parametrize("covariance", ["diagonal", "full"])
+def test_cem_with_elite_fraction_one_keeps_a_symmetric_mean(covariance):
+    mu = np.array([0.7, -1.3])
+    cem = CEM(mu, 0.5, n_rollouts=10, elite_fraction=1.0, covariance=covariance, seed=0)
+    thetas = symmetric_samples(mu, 0.5, 5)
+    cem.tell(thetas, np.random.default_rng(2).standard_normal(10))
+    np.testing.assert_allclose(cem.mean, thetas.mean(0), rtol=0, atol=0)
+    np.testing.assert_allclose(cem.mean, mu, rtol=0, atol=1e-15)
+
+
+def test_pibb_at_zero_temperature_returns_the_best_sample():
+    pibb = PIBB([0.0, 0.0], 1.0, n_rollouts=6, eliteness=math.inf, seed=0)
+    thetas = pibb.ask()
+    costs = np.array([3.0, 1.0, 2.0, 5.0, 4.0, 6.0])
+    pibb.tell(thetas, costs)
+    np.testing.assert_array_equal(pibb.mean, thetas[1])
+    np.testing.assert_array_equal(pibb_weights(costs, math.inf), np.eye(6)[1])
+    # the limit: h = 1e3 gives the best sample to within exp(−h / 5)
+    np.testing.assert_allclose(pibb_weights(costs, 1e3), np.eye(6)[1], atol=1e-80)
+    np.testing.assert_array_equal(pibb_weights(np.ones(4), 10.0), np.full(4, 0.25))
+
+
+@pytest.mark.parametrize("epsilon", [1e-12, 1e-8, 1e-4])
+def test_reps_with_a_vanishing_bound_does_not_move(epsilon):
+    # KL(w ‖ uniform) <= ε and Pinsker: |μ' − θ̄| <= √(2ε) max_i |θ_i − θ̄|, θ̄ = μ here
+    mu = np.array([-1.5, 0.2])
+    reps = EpisodicREPS(mu, 0.3, n_rollouts=20, epsilon=epsilon, seed=0)
+    thetas = symmetric_samples(mu, 0.3, 10)
+    info = reps.tell(thetas, np.random.default_rng(4).exponential(size=20))
+    bound = math.sqrt(2 * epsilon) * np.abs(thetas - mu).max(0)
+    assert np.all(np.abs(reps.mean - mu) <= bound * (1 + 1e-6) + 1e-15)
+    assert info["kl"] <= epsilon * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("epsilon", [0.01, 0.1, 0.5, 1.0, 2.0])
+def test_reps_weights_meet_the_kl_bound(epsilon):
+    rng = np.random.default_rng(int(epsilon * 100))
+    for _ in range(20):
+        costs = rng.lognormal(size=30)
+        w, eta = reps_weights(costs, epsilon)
+        kl = float(np.sum(w * np.log(30 * w)))
+        assert kl <= epsilon * (1 + 1e-6)
+        assert kl >= epsilon * (1 - 1e-4)  # the bound binds: ε < log 30
+        np.testing.assert_allclose(w.sum(), 1.0)
+        boltzmann = np.exp(-(costs - costs.min()) / eta)
+        np.testing.assert_allclose(w, boltzmann / boltzmann.sum(), rtol=1e-9)
+    w, eta = reps_weights([1.0, 2.0, 3.0], 5.0)  # ε >= log 3: greedy
+    np.testing.assert_array_equal(w, [1.0, 0.0, 0.0])
+    assert eta == 0.0
+
+
+# -- bad input -------------------------------------------------------------------------------
+
+
+BAD = [
+    (lambda: CEM([0.0], 0.0), "std0"),
+    (lambda: CEM([0.0], -1.0), "std0"),
+    (lambda: PIBB([0.0], [0.0]), "std0"),
+    (lambda: EpisodicREPS([0.0], 1.0, epsilon=0.0), "epsilon"),
+    (lambda: EpisodicREPS([0.0], 1.0, epsilon=-0.1), "epsilon"),
+    (lambda: CEM([0.0], 1.0, elite_fraction=0.0), "elite_fraction"),
+    (lambda: CEM([0.0], 1.0, elite_fraction=1.5), "elite_fraction"),
+    (lambda: CEM([0.0], 1.0, n_rollouts=1), "n_rollouts"),
+    (lambda: PIBB([0.0], 1.0, n_rollouts=1), "n_rollouts"),
+    (lambda: EpisodicREPS([0.0], 1.0, n_rollouts=1), "n_rollouts"),
+    (lambda: PIBB([0.0], 1.0, eliteness=0.0), "eliteness"),
+    (lambda: PIBB([0.0], 1.0, decay=1.5), "decay"),
+    (lambda: PIBB([0.0], 1.0, covariance_update="shrink"), "covariance_update"),
+    (lambda: CEM([0.0], 1.0, covariance="banded"), "covariance"),
+    (lambda: CEM([[0.0]], 1.0), "theta0"),
+    (lambda: ParameterGradient(PGPE(), [0.0], 0.0, step_size=0.1), "std0"),
+    (lambda: ParameterGradient(PGPE(), [0.0], 1.0, step_size=0.1, n_rollouts=1), "n_rollouts"),
+    (
+        lambda: ParameterGradient(PGPE(symmetric=True), [0.0], 1.0, step_size=0.1, n_rollouts=5),
+        "n_rollouts",
+    ),
+]
+
+
+@pytest.mark.parametrize(("make", "name"), BAD)
+def test_bad_settings_are_refused_naming_the_argument(make, name):
+    with pytest.raises(ValueError, match=name):
+        make()
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: CEM([0.0], 1.0, elite=0.2),
+        lambda: PIBB([0.0], 1.0, elite=0.2),
+        lambda: EpisodicREPS([0.0], 1.0, elite=0.2),
+        lambda: ParameterGradient(PGPE(), [0.0], 1.0, step_size=0.1, elite=0.2),
+        lambda: CMAES([0.0], 1.0, elite=0.2),
+    ],
+)
+def test_an_unknown_option_is_an_error_naming_it(make):
+    with pytest.raises(TypeError, match="elite"):
+        make()
+
+
+def test_cma_settings_and_missing_package(monkeypatch):
+    pytest.importorskip("cma")
+    with pytest.raises(ValueError, match="std0"):
+        CMAES([0.0], 0.0)
+    with pytest.raises(ValueError, match="n_rollouts"):
+        CMAES([0.0], 1.0, n_rollouts=1)
+    monkeypatch.setitem(sys.modules, "cma", None)
+    with pytest.raises(ImportError, match=r'pip install "fepg\[family\]"'):
+        CMAES([0.0], 1.0)
+
+
+def test_cma_draws_leave_the_global_numpy_state_alone():
+    pytest.importorskip("cma")
+    before = np.random.get_state()[1].copy()  # noqa: NPY002 (the legacy global state)
+    es = CMAES([0.0, 1.0], 0.5, seed=1)
+    thetas = es.ask()
+    es.tell(thetas, (thetas**2).sum(1))
+    np.testing.assert_array_equal(np.random.get_state()[1], before)  # noqa: NPY002
+    np.testing.assert_array_equal(thetas, CMAES([0.0, 1.0], 0.5, seed=1).ask())
+
+
+def test_tell_checks_its_arrays():
+    cem = CEM([0.0], 1.0, n_rollouts=4, seed=0)
+    with pytest.raises(ValueError, match="thetas"):
+        cem.tell(np.zeros((3, 1)), np.zeros(3))
+    with pytest.raises(ValueError, match="costs"):
+        cem.tell(np.zeros((4, 1)), [0.0, 1.0, np.nan, 2.0])
+    with pytest.raises(TypeError, match="method"):
+        optimize(object(), TASK, max_rollouts=10)
+    with pytest.raises(ValueError, match="max_rollouts"):
+        optimize(cem, TASK, max_rollouts=-1)
+
+
+def test_lq_costs_are_the_rollouts_costs():
+    gains = np.array([[-1.0], [-1.5], [-2.0]])
+    np.testing.assert_array_equal(TASK.costs(gains, 9), TASK.rollouts(gains[:, 0], 3, 9).cost)
+    assert TASK.noiseless_cost([-1.5]) == TASK.cost(-1.5)
+    with pytest.raises(ValueError, match="thetas"):
+        TASK.costs(np.zeros((3, 2)), 0)
