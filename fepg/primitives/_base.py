@@ -402,6 +402,67 @@ class MovementPrimitive(JumpDiffusion):
             zs[:, d], ys[:, d] = zd, yd
         return np.concatenate([canonical, zs, ys], axis=1)
 
+    def deterministic_states_batch(self, t: ArrayLike, thetas: ArrayLike) -> NDArray[np.float64]:
+        """Noise-free Euler rollouts from :meth:`reset`, one per θ_i, shape (K, N+1, n).
+
+        Row i is :meth:`deterministic_states` with θ = θ_i (equal up to round-off), all
+        K at once: the phase and its features Φ_k do not depend on θ, the forcing
+        f_{i,k,d} = a_d Φ_kᵀ θ_{i,d} is one product, and the transformation system
+
+            z_{k+1} = z_k + (Δt_k/τ) (α_z β_z (g − y_k) − α_z z_k + f_k),
+            y_{k+1} = y_k + (Δt_k/τ) z_k
+
+        runs on (K, D) arrays (a loop over the N steps, none over the rollouts). θ of
+        the primitive is left unchanged.
+
+        Parameters
+        ----------
+        t : array_like, shape (N+1,)
+            Strictly increasing time grid.
+        thetas : array_like, shape (K, P)
+            One flat θ per rollout (DOF-major, as :meth:`get_params`), K >= 1.
+
+        Returns
+        -------
+        ndarray, shape (K, N+1, n)
+        """
+        th = np.array(thetas, dtype=float)
+        if th.ndim != 2 or th.shape[0] < 1 or th.shape[1] != self.n_params:
+            raise ValueError(
+                f"thetas must have shape (K, {self.n_params}) (one θ per row, K >= 1), "
+                f"got shape {th.shape}"
+            )
+        if not np.all(np.isfinite(th)):
+            raise ValueError("thetas contains NaN or inf")
+        t = np.asarray(t, dtype=float)
+        key = (t.tobytes(), self._canonical_key())
+        cache = getattr(self, "_phase_cache", None)
+        if cache is None or cache[0] != key:
+            t = time_grid(t, "t")
+            canonical = self.canonical_trajectory(t)
+            cache = (key, canonical, self.features(canonical))
+            self._phase_cache = cache
+        _, canonical, phi = cache
+        k, d = th.shape[0], self.n_dofs
+        theta = th.reshape(k, d, self.n_basis)
+        # (N, K, D): time-major, so each step reads one contiguous (K, D) block
+        forcing = np.einsum("nb,kdb->nkd", phi[:-1], theta) * self.forcing_scale()
+        x0 = self.reset()
+        h = np.diff(t) / self._tau
+        az, azbz, g = self.alpha_z, self.alpha_z * self.beta_z, self._goal
+        zs = np.empty((t.size, k, d))
+        ys = np.empty((t.size, k, d))
+        zs[0], ys[0] = x0[self.z_index], x0[self.y_index]
+        for i in range(h.size):
+            z, y = zs[i], ys[i]
+            zs[i + 1] = z + h[i] * (azbz * (g - y) - az * z + forcing[i])
+            ys[i + 1] = y + h[i] * z
+        out = np.empty((k, t.size, self.n_state))
+        out[:, :, : self.n_canonical] = canonical
+        out[:, :, self.z_index] = zs.transpose(1, 0, 2)
+        out[:, :, self.y_index] = ys.transpose(1, 0, 2)
+        return out
+
     def _canonical_key(self) -> tuple:
         """What the canonical trajectory depends on (for the cache)."""
         return (self._tau,)

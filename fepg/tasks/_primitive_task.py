@@ -17,8 +17,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from fepg.gradients import girsanov_score
 from fepg.primitives import MovementPrimitive
-from fepg.sde import Paths, simulate
-from fepg.sde.checks import count, nonnegative, output_array, parameters, time_grid
+from fepg.sde import Paths, SeedLike, simulate
+from fepg.sde.checks import (
+    count,
+    finite_array,
+    nonnegative,
+    output_array,
+    parameters,
+    time_grid,
+)
+from fepg.sde.checks import seed as check_seed
 
 __all__ = ["Batch", "PrimitiveTask"]
 
@@ -117,6 +125,11 @@ class PrimitiveTask:
     def duration(self) -> float:
         """T = t_N − t_0 in seconds."""
         return float(self.t[-1] - self.t[0])
+
+    @property
+    def n_steps(self) -> int:
+        """N, the time steps of one rollout (the grid has N + 1 points)."""
+        return int(self.t.size - 1)
 
     def control_cost(self, theta: NDArray[np.float64]) -> float:
         """c · ½ θᵀθ · T (½ θᵀθ Δt summed over the steps)."""
@@ -217,3 +230,38 @@ class PrimitiveTask:
         if self.metric is None:
             return float(self._state_cost(paths, 1)[0])
         return float(output_array(self.metric(paths), (1,), f"{self.name}: metric")[0])
+
+    def costs(self, thetas: ArrayLike, seed: SeedLike = None) -> NDArray[np.float64]:
+        """The cost of one deterministic rollout per θ_i: the parameter-space regime.
+
+        For the parameter-space methods of :func:`fepg.train.optimize` (PI^BB, CEM,
+        CMA-ES, ...): the exploration is the sampling of the θ_i themselves, so each θ_i
+        is rolled out once *without* the primitive's exploration noise (as PI^BB and
+        CMA-ES on DMPs in dmpbbo: deterministic rollouts of the sampled θ_i), and its
+        cost is that of :meth:`noiseless_cost`, state cost plus c · ½ θ_iᵀθ_i · T. All
+        K rollouts run at once (:meth:`MovementPrimitive.deterministic_states_batch`).
+
+        Parameters
+        ----------
+        thetas : array_like, shape (K, P)
+            One parameter vector per rollout, K >= 1.
+        seed : int, Generator, SeedSequence or None
+            Checked and unused: the rollouts are deterministic (the argument is the
+            :class:`fepg.train.CostTask` interface's).
+
+        Returns
+        -------
+        ndarray, shape (K,)
+        """
+        check_seed(seed)
+        th = finite_array(thetas, "thetas")
+        if th.ndim != 2 or th.shape[0] < 1 or th.shape[1] != self.n_params:
+            raise ValueError(
+                f"thetas must have shape (K, {self.n_params}) (one θ per row, K >= 1), "
+                f"got shape {th.shape}"
+            )
+        k = th.shape[0]
+        x = self.primitive.deterministic_states_batch(self.t, th)
+        paths = Paths(t=self.t, x=x, u=None, noise=None, grid=self.t, method="euler")
+        control = 0.5 * self.control_weight * self.duration * np.einsum("kp,kp->k", th, th)
+        return self._state_cost(paths, k) + control
