@@ -28,6 +28,7 @@ from fepg.train import (
     AskTell,
     EpisodicREPS,
     ParameterGradient,
+    PoWER,
     optimize,
     pibb_weights,
     reps_weights,
@@ -300,3 +301,99 @@ def test_lq_costs_are_the_rollouts_costs():
     assert TASK.noiseless_cost([-1.5]) == TASK.cost(-1.5)
     with pytest.raises(ValueError, match="thetas"):
         TASK.costs(np.zeros((3, 2)), 0)
+
+
+# -- PoWER (Kober & Peters 2009), episodic --------------------------------------------------
+
+
+# K = 100 per update, the n_b = 300 best of the last 5 updates' samples, h = 3, σ adapted
+# with a floor of 0.4; budget 6000 rollouts from k0 = 0, std0 = 1.
+def make_power(s):
+    return PoWER(
+        [0.0], 1.0, n_rollouts=100, n_best=300, eliteness=3.0, memory=5,
+        std_update="adapt", min_std=0.4, seed=s,
+    )  # fmt: skip
+
+
+def test_power_reaches_the_optimal_gain_on_nine_of_ten_seeds():
+    errors = []
+    for s in SEEDS:
+        result = optimize(make_power(s), TASK, max_rollouts=6000, seed=100 + s)
+        assert result.rollouts <= 6000
+        errors.append(abs(result.theta[0] - K_STAR))
+    assert sum(e <= TOL for e in errors) >= 9, f"PoWER: |k − k*| = {np.round(errors, 3)}"
+
+
+def test_power_is_a_reproducible_ask_tell_method():
+    assert isinstance(make_power(0), AskTell)
+    a, b = (optimize(make_power(3), TASK, max_rollouts=600, seed=7) for _ in range(2))
+    np.testing.assert_array_equal(a.thetas, b.thetas)
+    np.testing.assert_array_equal(a.history["pool"], [100, 200, 300, 400, 500, 500])
+    c = optimize(make_power(4), TASK, max_rollouts=600, seed=7)
+    assert not np.array_equal(a.thetas, c.thetas)
+
+
+def test_power_with_equal_costs_takes_the_mean_of_the_best():
+    mu = np.array([0.7, -1.3])
+    power = PoWER(mu, 0.5, n_rollouts=8, n_best=8, seed=0)
+    thetas = power.ask()
+    power.tell(thetas, np.full(8, 2.5))
+    np.testing.assert_allclose(power.mean, thetas.mean(0), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(power.std, [0.5, 0.5])  # "fixed"
+
+
+def test_power_greedy_limits_return_the_best_sample_of_the_pool():
+    for kwargs in ({"n_best": 1}, {"eliteness": math.inf}):
+        power = PoWER([0.0, 0.0], 1.0, n_rollouts=4, seed=1, **kwargs)
+        first = power.ask()
+        power.tell(first, [3.0, 0.5, 2.0, 4.0])
+        second = power.ask()
+        power.tell(second, [1.0, 0.9, 5.0, 0.6])  # none beats 0.5 of the first batch
+        np.testing.assert_allclose(power.mean, first[1], rtol=0, atol=1e-15)
+    short = PoWER([0.0, 0.0], 1.0, n_rollouts=4, n_best=1, memory=1, seed=1)
+    short.tell(first, [3.0, 0.5, 2.0, 4.0])
+    short.tell(second, [1.0, 0.9, 5.0, 0.6])  # memory 1: the first batch is forgotten
+    np.testing.assert_allclose(short.mean, second[3], rtol=0, atol=1e-15)
+
+
+def test_power_with_memory_one_is_the_pibb_mean_update():
+    costs = np.random.default_rng(3).exponential(size=10)
+    power = PoWER([0.2, -0.4], 0.7, n_rollouts=10, n_best=10, memory=1, seed=5)
+    pibb = PIBB([0.2, -0.4], 0.7, n_rollouts=10, covariance_update="fixed", seed=5)
+    thetas = power.ask()
+    power.tell(thetas, costs)
+    pibb.tell(thetas, costs)
+    np.testing.assert_allclose(power.mean, pibb.mean, rtol=1e-14)
+
+
+def test_power_adapts_the_exploration_by_the_same_weights():
+    mu = np.array([1.0, 2.0])
+    power = PoWER(mu, 0.5, n_rollouts=6, n_best=4, std_update="adapt", min_std=0.2, seed=2)
+    thetas = power.ask()
+    costs = np.array([5.0, 1.0, 3.0, 2.0, 6.0, 4.0])
+    power.tell(thetas, costs)
+    best = np.argsort(costs)[:4]
+    w = pibb_weights(costs[best], 10.0)
+    np.testing.assert_allclose(power.mean, w @ thetas[best], rtol=1e-14)
+    expected = np.maximum(np.sqrt(w @ (thetas[best] - mu) ** 2), 0.2)
+    np.testing.assert_allclose(power.std, expected, rtol=1e-14)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"std0": 0.0}, "std0"),
+        ({"n_rollouts": 0}, "n_rollouts"),
+        ({"n_best": 0}, "n_best"),
+        ({"eliteness": 0.0}, "eliteness"),
+        ({"memory": 0}, "memory"),
+        ({"std_update": "decay"}, "std_update"),
+        ({"min_std": -1.0}, "min_std"),
+    ],
+)
+def test_power_refuses_bad_settings(kwargs, name):
+    settings = {"std0": 1.0, **kwargs}
+    with pytest.raises(ValueError, match=name):
+        PoWER([0.0], settings.pop("std0"), **settings)
+    with pytest.raises(TypeError, match="elite"):
+        PoWER([0.0], 1.0, elite=0.2)

@@ -122,6 +122,11 @@ class PrimitiveTask:
         return self.primitive.n_params
 
     @property
+    def n_steps(self) -> int:
+        """N, the time steps of one rollout."""
+        return self.t.size - 1
+
+    @property
     def duration(self) -> float:
         """T = t_N − t_0 in seconds."""
         return float(self.t[-1] - self.t[0])
@@ -199,7 +204,7 @@ class PrimitiveTask:
         Batch
         """
         theta = self.check_theta(theta)
-        k = self.n_rollouts if n_rollouts is None else count(n_rollouts, "n_rollouts", minimum=2)
+        k = self.n_rollouts if n_rollouts is None else count(n_rollouts, "n_rollouts")
         self.primitive.set_params(theta)
         paths = simulate(self.primitive, self.primitive.reset(), self.t, k, seed=seed)
         cost = self._state_cost(paths, k) + self.control_cost(theta)

@@ -11,8 +11,8 @@
 - The quadruped jump's H = 1 sign rule: :func:`jump_sign_update`, :func:`learn_jump`.
 - Parameter-space methods on one ask/tell interface (:class:`AskTell`), run by
   :func:`optimize` on a :class:`CostTask`: :class:`CEM`, :class:`PIBB`,
-  :class:`EpisodicREPS`, :class:`CMAES` (needs ``cma``) and :class:`ParameterGradient`
-  (PGPE).
+  :class:`EpisodicREPS`, :class:`CMAES` (needs ``cma``), :class:`ParameterGradient`
+  (PGPE) and :class:`PoWER`.
 
 The protocols of what the loops accept (system, feature map, task, step rule) are
 :class:`System`, :class:`FeatureMap`, :class:`RolloutTask` and :class:`StepRule`.
@@ -28,6 +28,7 @@ from ._optimize import CostTask, optimize
 from ._parameter_gradient import ParameterGradient
 from ._pgsd import run_episodic, run_online
 from ._pibb import PIBB, PIBB_COVARIANCE_UPDATES, pibb_weights
+from ._power import POWER_STD_UPDATES, PoWER
 from ._protocols import Estimator, FeatureMap, RolloutTask, StepRule, System
 from ._reinforce import reinforce_gradient, run_reinforce, run_reinforce_online
 from ._reps import EpisodicREPS, reps_weights
@@ -39,6 +40,7 @@ __all__ = [
     "COVARIANCES",
     "PIBB",
     "PIBB_COVARIANCE_UPDATES",
+    "POWER_STD_UPDATES",
     "AskTell",
     "CostTask",
     "EpisodicREPS",
@@ -48,6 +50,7 @@ __all__ = [
     "LearningResult",
     "LineSearch",
     "ParameterGradient",
+    "PoWER",
     "RolloutTask",
     "StepRule",
     "System",
