@@ -552,10 +552,10 @@ CASES = [
         id="tasks-metric-empty",
     ),
     pytest.param(
-        lambda tmp: primitive_task().rollouts(np.zeros(3), 0, n_rollouts=1),
+        lambda tmp: primitive_task().rollouts(np.zeros(3), 0, n_rollouts=0),
         ValueError,
-        r"n_rollouts must be an int >= 2, got 1",
-        id="tasks-rollouts-one",
+        r"n_rollouts must be an int >= 1, got 0",
+        id="tasks-rollouts-zero",
     ),
     pytest.param(
         lambda tmp: via_point_task(t_star=np.nan),

@@ -526,6 +526,6 @@ def test_estimators_refuse_inconsistent_arrays():
         PGPE(symmetric=True)(np.zeros(5), rng.normal(size=(5, 1)), 0.1)
     with pytest.raises(ValueError, match="std must be > 0"):
         PGPE()(np.zeros(5), rng.normal(size=(5, 1)), 0.0)
-    with pytest.raises(ValueError, match="estimate must be a GradientEstimate"):
+    with pytest.raises(TypeError, match="estimate must be a GradientEstimate"):
         NaturalGradient()(rng.normal(size=(5, 1)), np.zeros(1))
     assert isinstance(PGPE()(rng.normal(size=5), rng.normal(size=(5, 2)), 0.1), GradientEstimate)

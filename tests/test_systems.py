@@ -453,15 +453,15 @@ def test_car_jacobians_match_finite_differences(car):
     e = rng.normal(0, 0.1, (30, 6))
     u = car.feedforward(t) + rng.normal(0, 0.05, (30, 2))
     xi = rng.normal(size=(30, 3))
-    a, b = car.jacobians(e, u, xi, t=t)
+    a, b = car.jacobians(e, u, xi, t0=t)
     a_fd, b_fd = fd_jacobians(car, e, u, xi, t)
     eye = np.eye(6)
     err_a, err_b = rel_err(a - eye, a_fd - eye), rel_err(b, b_fd)
     print(f"\ncar: FD rel. error A−I {err_a:.2e}, B {err_b:.2e}")
     assert err_a < FD_TOL and err_b < FD_TOL
     # start time t0 with step k at t0 + k dt, the same as explicit times
-    a2, _ = car.jacobians(e, u, xi, t=0.7)
-    a3, _ = car.jacobians(e, u, xi, t=0.7 + car.dt * np.arange(30))
+    a2, _ = car.jacobians(e, u, xi, t0=0.7)
+    a3, _ = car.jacobians(e, u, xi, t0=0.7 + car.dt * np.arange(30))
     np.testing.assert_array_equal(a2, a3)
 
 
@@ -471,7 +471,7 @@ def test_car_multi_step_jacobians_match_finite_differences(car):
     u = car.feedforward(t0 + car.dt * np.arange(n_steps)) + rng.normal(0, 0.03, (n_steps, 2))
     xi = rng.normal(size=(n_steps, 3))
     e = car.rollout(np.zeros(6), u, xi, t0=t0)
-    prods = multi_step_jacobians(*car.jacobians(e[:-1], u, xi, t=t0), horizon)
+    prods = multi_step_jacobians(*car.jacobians(e[:-1], u, xi, t0=t0), horizon)
     starts = np.array([0, 7, 15])
     ctrl = np.repeat(np.stack([u[s : s + horizon] for s in starts]), 4, axis=0)
     sign = np.tile([1.0, -1.0, 1.0, -1.0], len(starts))
@@ -567,7 +567,7 @@ def test_bad_input_gives_clear_errors(car):
     with pytest.raises(ValueError, match=r"xi must have shape \(5, 2\) or \(K, 5, 2\)"):
         arm.rollout(np.zeros(4), u, np.zeros((4, 2)))
     with pytest.raises(ValueError, match=r"t must be a float or have shape \(5,\)"):
-        car.jacobians(np.zeros((5, 6)), u, t=np.zeros(4))
+        car.jacobians(np.zeros((5, 6)), u, t0=np.zeros(4))
     with pytest.raises(ValueError, match="out of reach"):
         arm.inverse_kinematics([2.5, 0.0])
     with pytest.raises(ValueError, match="elbow must be one of"):

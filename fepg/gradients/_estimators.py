@@ -202,8 +202,8 @@ class FreeEnergy:
     rho_scale: Literal["fixed", "range"] = "fixed"
 
     def __post_init__(self) -> None:
-        positive(self.rho, "rho")
-        flag(self.center_score, "center_score")
+        object.__setattr__(self, "rho", positive(self.rho, "rho"))
+        object.__setattr__(self, "center_score", flag(self.center_score, "center_score"))
         if self.risk not in ("seeking", "averse"):
             raise ValueError(f"risk must be 'seeking' or 'averse', got {self.risk!r}")
         if self.rho_scale not in ("fixed", "range"):

@@ -85,10 +85,14 @@ def central_difference_seeds(
     p = count(n_parameters, "n_parameters")
     common = flag(common, "common")
     root = root_seed(seed)
+
+    def child(i):  # not root.spawn(): that advances the root, so a second call differs
+        return np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, i))
+
     if common:
-        shared = root.spawn(1)[0]
+        shared = child(0)
         return [(shared, shared) for _ in range(p)]
-    children = root.spawn(2 * p)
+    children = [child(i) for i in range(2 * p)]
     return [(children[2 * j], children[2 * j + 1]) for j in range(p)]
 
 

@@ -107,7 +107,7 @@ class NaturalGradient:
             If the shapes disagree or F̂ + λI is singular.
         """
         if not isinstance(estimate, GradientEstimate):
-            raise ValueError(f"estimate must be a GradientEstimate, got {type(estimate).__name__}")
+            raise TypeError(f"estimate must be a GradientEstimate, got {type(estimate).__name__}")
         terms = _score_terms(score)
         k, p, _ = terms.shape
         g = np.asarray(estimate.gradient, dtype=float)

@@ -221,8 +221,11 @@ def _check_paths_fit(model: JumpDiffusion, jac: ThetaJacobian, paths: Paths) -> 
     held = (
         f"paths with n = {n} states, m = {m} Brownian motions, p = {p} controls, q = {q} counters"
     )
-    try:
+    try:  # a shape mismatch is the paths' fault; a TypeError is a bug of the Jacobian
         j0 = jac(paths.grid[0], x0, u0)
+    except (ValueError, IndexError) as exc:
+        raise ValueError(f"{held} do not fit the model {model.name}: {exc}") from None
+    try:
         dims = model.probe(paths.grid[0], x0, u0 if model.takes_control else None)
     except (ValueError, TypeError, IndexError) as exc:
         raise ValueError(f"{held} do not fit the model {model.name}: {exc}") from None

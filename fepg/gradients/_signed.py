@@ -351,10 +351,11 @@ class SignedDerivative(_WindowEstimator):
     horizon: int = 5
 
     def __post_init__(self) -> None:
-        self._check_weights()
-        object.__setattr__(
-            self, "sign", check_sign_matrix(self.sign, self.n_states, self.n_controls)
-        )
+        sign = check_sign_matrix(self.sign)  # S fixes n and m; Q and R are checked against it
+        object.__setattr__(self, "sign", sign)
+        object.__setattr__(self, "Q", weight_matrix(self.Q, sign.shape[0], "Q"))
+        object.__setattr__(self, "R", weight_matrix(self.R, sign.shape[1], "R"))
+        object.__setattr__(self, "horizon", count(self.horizon, "horizon"))
 
     def __call__(
         self,

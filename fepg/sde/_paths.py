@@ -131,7 +131,7 @@ class Paths:
             Not a Paths file (truncated, corrupted, foreign, another fepg kind), or its
             arrays miss entries or disagree in shape or dtype.
         """
-        d = read_npz(file, kind="paths")
+        d = read_npz(file, kind="paths", legacy_keys=("t", "x", "grid", "method"))
         missing = [k for k in ("t", "x", "grid", "method") if k not in d]
         if missing:
             raise FileFormatError(f"{file}: a Paths file needs entries {missing}")

@@ -184,7 +184,7 @@ def parameters(
     -------
     ndarray, shape ``shape``
     """
-    th = np.array(theta, dtype=float)
+    th = finite_array(theta, name)
     if th.shape != tuple(shape):
         raise ValueError(f"{name} must have shape {tuple(shape)}, got shape {th.shape}")
     if not np.all(np.isfinite(th)):

@@ -139,7 +139,9 @@ def write_npz(file: str | PathLike, arrays: dict[str, np.ndarray], *, kind: str)
     return path
 
 
-def read_npz(file: str | PathLike, *, kind: str) -> dict[str, np.ndarray]:
+def read_npz(
+    file: str | PathLike, *, kind: str, legacy_keys: tuple[str, ...] = ()
+) -> dict[str, np.ndarray]:
     """Read an archive written by :func:`write_npz` for ``kind``, without pickle.
 
     Parameters
@@ -176,6 +178,8 @@ def read_npz(file: str | PathLike, *, kind: str) -> dict[str, np.ndarray]:
         reason = "an entry holds Python objects" if "pickle" in str(exc) else str(exc)
         raise FileFormatError(f"{path} cannot be read: {reason}") from None
     tag = entries.pop("format", None)
+    if tag is None and legacy_keys and set(legacy_keys) <= entries.keys():
+        return entries  # written by fepg before the tags (plain np.savez)
     if tag is None or tag.dtype.kind != "U" or tag.shape != ():
         raise FileFormatError(f"{path} is not a fepg file (it has no fepg format tag)")
     if str(tag) != _tag(kind):

@@ -233,7 +233,7 @@ class DiscreteSystem:
         states: ArrayLike,
         controls: ArrayLike,
         xi: ArrayLike | None = None,
-        t: ArrayLike = 0.0,
+        t0: ArrayLike = 0.0,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Exact one-step Jacobians along a trajectory, in one CasADi call.
 
@@ -248,8 +248,8 @@ class DiscreteSystem:
         xi : array_like, shape (T, m), optional
             The noise of each step (the Jacobians depend on it when the noise is
             multiplicative); zero when omitted.
-        t : float or array_like, shape (T,)
-            Start time (step k at ``t + k dt``) or the time of every step.
+        t0 : float or array_like, shape (T,)
+            Start time (step k at ``t0 + k dt``) or the time of every step.
 
         Returns
         -------
@@ -269,7 +269,7 @@ class DiscreteSystem:
                 "states pass states[:-1]"
             )
         ub = as_batch(controls, self.n_controls, "controls", rows=n_steps)[0]
-        times = np.asarray(t, dtype=float)
+        times = np.asarray(t0, dtype=float)
         if times.ndim == 0:
             times = float(times) + self.dt * np.arange(n_steps)
         times = self._times(times, n_steps)

@@ -269,6 +269,11 @@ def train(
             f"checkpoint {npz_path(checkpoint)}: the folder {npz_path(checkpoint).parent} "
             "does not exist"
         )
+    if checkpoint is not None and seed is None:
+        raise ValueError(
+            "a checkpointed run needs a fixed seed (an int or SeedSequence): seed=None draws "
+            "new entropy on every call, so the checkpoint could never be resumed"
+        )
     theta = task.check_theta(theta0, "theta0")
     root = root_seed(seed)
     config = json.dumps(
@@ -283,7 +288,7 @@ def train(
     if checkpoint is not None and npz_path(checkpoint).exists():
         thetas, history, state, start_update, used, elapsed = _load(checkpoint, config)
         theta = np.array(thetas[-1])
-    steps_per_rollout = len(getattr(task, "t", ())) - 1
+    steps_per_rollout = task.n_steps
     cost_at_theta = task.noiseless_cost(theta)
     if start_update == 0 and getattr(step, "uses_noiseless_cost", True):
         used += 1  # the line search needs the starting cost: one noiseless rollout

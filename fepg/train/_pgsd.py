@@ -72,7 +72,7 @@ def _window_gradient(task, estimator, theta, window, t0, prev=None) -> NDArray[n
     if isinstance(estimator, SignedDerivative):
         grad = estimator(s, u, ref, phi, task.mask).gradient
     else:
-        a, b = task.system.jacobians(s[:-1], u, xi, t0)
+        a, b = task.system.jacobians(s[:-1], u, xi, t0=t0)
         if estimator.closed_loop:
             a = _closed_loop_a(task.features, theta, s[:-1], a, b, t0, task.dt)
         jac = multi_step_jacobians(a, b, estimator.horizon)

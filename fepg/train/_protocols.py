@@ -121,6 +121,7 @@ class RolloutTask(Protocol):
 
     n_rollouts: int
     n_params: int
+    n_steps: int  # N, time steps of one rollout (for history['steps'])
 
     def rollouts(self, theta: ArrayLike, seed: Any, n_rollouts: int | None = None) -> Any:
         """K rollouts at θ: a :class:`fepg.tasks.Batch` (cost, score, cost_grad, paths).

@@ -62,7 +62,7 @@ from ._result import History, LearningResult
 __all__ = ["reinforce_gradient", "run_reinforce", "run_reinforce_online"]
 
 
-def _check(estimator, task, theta, sigma, n_rollouts):
+def _check(estimator, task, theta, sigma, n_rollouts, name="theta"):
     if not isinstance(estimator, LikelihoodRatio):
         raise TypeError(f"estimator must be a LikelihoodRatio, got {type(estimator).__name__}")
     if not isinstance(task, TrackingTask):
@@ -73,10 +73,18 @@ def _check(estimator, task, theta, sigma, n_rollouts):
             "(their episode cost is the quadratic C(s, u) only); build the task without one"
         )
     return (
-        task.check_theta(theta, "theta"),
+        task.check_theta(theta, name),
         positive(sigma, "sigma"),
         count(n_rollouts, "n_rollouts", minimum=2),
     )
+
+
+def _parameter_noise(rng, task, shape):
+    """ε ~ N(0, I) of the given shape, zero on the entries the task's mask fixes at zero."""
+    eps = rng.standard_normal(shape)
+    if task.mask is not None:
+        eps[..., ~task.mask] = 0.0
+    return eps
 
 
 def _rollouts(task, thetas, s0, t0, n_steps, rng, common_noise):
@@ -149,7 +157,7 @@ def reinforce_gradient(
     t0 = finite(t0, "t0")
     s = task.start_state(s0)
     rng = np.random.default_rng(check_seed(seed))
-    eps = rng.standard_normal((k, *th.shape))
+    eps = _parameter_noise(rng, task, (k, *th.shape))
     try:
         traj = _rollouts(task, th + sig * eps, s, float(t0), steps, rng, common_noise)
     except FloatingPointError as exc:
@@ -221,7 +229,7 @@ def run_reinforce(
     FloatingPointError
         If a rollout diverges (lower ``step_size`` or ``sigma``).
     """
-    theta, sig, k = _check(estimator, task, theta0, sigma, n_rollouts)
+    theta, sig, k = _check(estimator, task, theta0, sigma, n_rollouts, "theta0")
     step_size = nonnegative(step_size, "step_size")
     n_updates = count(n_updates, "n_updates")
     steps = count(task.lap_steps if episode_steps is None else episode_steps, "episode_steps")
@@ -233,7 +241,7 @@ def run_reinforce(
     episode_costs, starts, segments = [], [], []
     t = 0.0
     for j in range(n_updates):
-        eps = rng.standard_normal((k, *theta.shape))
+        eps = _parameter_noise(rng, task, (k, *theta.shape))
         batch = np.concatenate([theta[None], theta + sig * eps])
         try:
             traj = _rollouts(task, batch, s, t, steps, rng, common_noise)
@@ -329,7 +337,7 @@ def run_reinforce_online(
     FloatingPointError
         If the trajectory diverges (lower ``step_size`` or ``sigma``).
     """
-    theta, sig, k = _check(estimator, task, theta0, sigma, n_rollouts)
+    theta, sig, k = _check(estimator, task, theta0, sigma, n_rollouts, "theta0")
     step_size = nonnegative(step_size, "step_size")
     n_total, steps = count(n_steps, "n_steps"), count(episode_steps, "episode_steps")
     rng = np.random.default_rng(check_seed(seed))
@@ -344,7 +352,7 @@ def run_reinforce_online(
         i = (done // steps) % k
         if i == 0:
             starts.append(done * task.dt)
-        eps[i] = rng.standard_normal(theta.shape)
+        eps[i] = _parameter_noise(rng, task, theta.shape)
         length = min(steps, n_total - done)
         t0 = done * task.dt
         try:

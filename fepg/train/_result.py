@@ -50,8 +50,8 @@ class LearningResult:
 
     @property
     def n_updates(self) -> int:
-        """U, the number of updates made."""
-        return self.thetas.shape[0] - 1
+        """U, the number of updates made (one history entry each)."""
+        return len(self.history.get("rollouts", ()))
 
     @property
     def rollouts(self) -> int:
