@@ -50,7 +50,8 @@ def test_rho_must_be_finite_and_positive(rho):
     [
         (
             lambda: LikelihoodRatio("avg"),
-            r"baseline must be one of \('leave_one_out', 'mean', 'optimal', 'none'\), got 'avg'",
+            r"baseline must be one of \('leave_one_out', 'batch_mean', 'optimal', 'none'\), "
+            r"got 'avg'",
         ),
         (lambda: LikelihoodRatio(None), r"baseline must be .*, got None"),
         (

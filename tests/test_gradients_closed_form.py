@@ -524,7 +524,7 @@ def test_small_rho_limit_is_likelihood_ratio():
     So the difference to LikelihoodRatio("leave_one_out") tends to −LR/K (an O(1/K)
     offset, far inside the statistical error), and the difference to
     LikelihoodRatio("none") on the centred score tends to 0 linearly in ρ.
-    LikelihoodRatio("mean") (the batch mean L̄ as baseline, which depends on L_i) is
+    LikelihoodRatio("batch_mean") (the batch mean L̄ as baseline, which depends on L_i) is
     exactly (1/K) Σ (L_i − L̄) s_i: the centred-score estimate, (K − 1)/K times the
     leave-one-out one (its O(1/K) bias).
     Also ξ → L̄ − (ρ/2) Var(L) with an O(ρ²) remainder.
@@ -532,7 +532,7 @@ def test_small_rho_limit_is_likelihood_ratio():
     k = 10_000
     cost, score = ou_batch(0.4, N_OU, k, 13)
     lr_loo = LikelihoodRatio("leave_one_out")(cost, score)
-    lr_batch_mean = LikelihoodRatio("mean")(cost, score).gradient[0]
+    lr_batch_mean = LikelihoodRatio("batch_mean")(cost, score).gradient[0]
     lr_centred = LikelihoodRatio("none")(cost, score - score.mean(0)).gradient[0]
     rhos = np.array([1e-1, 1e-2, 1e-3, 1e-4])
     fe = [FreeEnergy(float(rho))(cost, score) for rho in rhos]

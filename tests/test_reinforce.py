@@ -79,7 +79,7 @@ def test_estimate_unbiased_on_quadratic():
     # the plain mean baseline is biased by (K − 1)/K, detectably here
     biased = np.array(
         [
-            parameter_noise_estimate(j[r], eps[r], sigma, baseline="mean").gradient
+            parameter_noise_estimate(j[r], eps[r], sigma, baseline="batch_mean").gradient
             for r in range(reps)
         ]
     )

@@ -82,3 +82,13 @@ def test_paths_files_of_the_previous_format_still_load(tmp_path):
 def test_signed_derivative_blames_the_weight_that_does_not_fit():
     with pytest.raises(ValueError, match=r"^Q must have shape \(2, 2\)"):
         SignedDerivative(np.array([[1.0], [1.0]]), Q=[1.0, 1.0, 1.0], R=[0.1])
+
+
+def test_the_ambiguous_baseline_name_mean_is_refused_with_its_new_names():
+    # LikelihoodRatio("mean") was the leave-one-out mean; reinforce_estimate's "mean" the
+    # batch mean. One name may not silently change meaning: "mean" now says what to use.
+    with pytest.raises(ValueError, match=r"'leave_one_out'.*'batch_mean'"):
+        LikelihoodRatio("mean")
+    cost, score = np.array([1.0, 2.0, 4.0]), np.array([[1.0], [-1.0], [0.5]])
+    batch = LikelihoodRatio("batch_mean")(cost, score).gradient
+    np.testing.assert_allclose(batch, ((cost - cost.mean())[:, None] * score).mean(0))

@@ -27,7 +27,7 @@ __all__ = [
     "parameter_noise_score",
 ]
 
-BASELINES: tuple[str, ...] = ("leave_one_out", "mean", "optimal", "none")
+BASELINES: tuple[str, ...] = ("leave_one_out", "batch_mean", "optimal", "none")
 """The baselines of :class:`LikelihoodRatio`."""
 
 
@@ -109,17 +109,23 @@ class LikelihoodRatio:
 
     Parameters
     ----------
-    baseline : {"leave_one_out", "mean", "optimal", "none"}
+    baseline : {"leave_one_out", "batch_mean", "optimal", "none"}
         ``"leave_one_out"`` (default): b_i = mean of the *other* rollouts' costs, which
-        keeps the estimator exactly unbiased; ``"mean"``: the batch mean of all K costs
+        keeps the estimator exactly unbiased; ``"batch_mean"``: the batch mean of all K costs
         (b_i depends on L_i: bias O(1/K)); ``"optimal"``: the variance-optimal
         per-parameter baseline b_j = E[s_j² L] / E[s_j²], estimated from the batch
         (bias O(1/K)); ``"none"``: b = 0.
     """
 
-    baseline: Literal["leave_one_out", "mean", "optimal", "none"] = "leave_one_out"
+    baseline: Literal["leave_one_out", "batch_mean", "optimal", "none"] = "leave_one_out"
 
     def __post_init__(self) -> None:
+        if self.baseline == "mean":
+            raise ValueError(
+                "baseline 'mean' is ambiguous and was renamed: the leave-one-out mean (what "
+                "LikelihoodRatio('mean') computed before) is 'leave_one_out', the batch mean "
+                "of all K costs is 'batch_mean'"
+            )
         if self.baseline not in BASELINES:
             raise ValueError(f"baseline must be one of {BASELINES}, got {self.baseline!r}")
 
@@ -155,7 +161,7 @@ class LikelihoodRatio:
             b = np.zeros((k, 1))
         elif self.baseline == "leave_one_out":
             b = ((cost.sum() - cost) / (k - 1))[:, None]
-        elif self.baseline == "mean":
+        elif self.baseline == "batch_mean":
             b = np.full((k, 1), cost.mean())
         else:
             s2 = score**2
@@ -279,7 +285,7 @@ def likelihood_ratio(
     score: ArrayLike,
     cost_grad: ArrayLike | None = None,
     *,
-    baseline: Literal["leave_one_out", "mean", "optimal", "none"] = "leave_one_out",
+    baseline: Literal["leave_one_out", "batch_mean", "optimal", "none"] = "leave_one_out",
 ) -> GradientEstimate:
     """``LikelihoodRatio(baseline)(cost, score, cost_grad)``: ∇E[L] and its standard error.
 
@@ -289,7 +295,7 @@ def likelihood_ratio(
     score : array_like, shape (K, P)
     cost_grad : array_like, shape (K, P), optional
         ∇_θL of each rollout (the cost's explicit dependence on θ).
-    baseline : {"leave_one_out", "mean", "optimal", "none"}
+    baseline : {"leave_one_out", "batch_mean", "optimal", "none"}
         As :class:`LikelihoodRatio`.
 
     Returns

@@ -28,7 +28,7 @@ from ._estimators import GradientEstimate
 
 __all__ = ["PGPE", "PGPE_BASELINES", "pgpe_parameters"]
 
-PGPE_BASELINES: tuple[str, ...] = ("leave_one_out", "mean", "none")
+PGPE_BASELINES: tuple[str, ...] = ("leave_one_out", "batch_mean", "none")
 """The baselines of :class:`PGPE`."""
 
 
@@ -87,14 +87,14 @@ class PGPE:
     symmetric : bool
         False (default): one rollout per ε_i, costs (K,). True: symmetric sampling,
         costs (K, 2) at μ ± σ∘ε_i.
-    baseline : {"leave_one_out", "mean", "none"}
+    baseline : {"leave_one_out", "batch_mean", "none"}
         b_i for the σ-gradient (and, when not symmetric, the μ-gradient), from the
         costs L_i (or L̄_i): ``"leave_one_out"`` (default) the mean of the other rows
-        (exactly unbiased), ``"mean"`` the batch mean (bias O(1/K)), ``"none"`` 0.
+        (exactly unbiased), ``"batch_mean"`` the batch mean (bias O(1/K)), ``"none"`` 0.
     """
 
     symmetric: bool = False
-    baseline: Literal["leave_one_out", "mean", "none"] = "leave_one_out"
+    baseline: Literal["leave_one_out", "batch_mean", "none"] = "leave_one_out"
 
     def __post_init__(self) -> None:
         flag(self.symmetric, "symmetric")
