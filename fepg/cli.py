@@ -34,22 +34,22 @@ def run_demo(out: Path, n_paths: int, n_steps: int, seed: int) -> dict:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    a, b, rate, mu_j, sigma_j, horizon, x0 = 0.05, 0.2, 2.0, -0.1, 0.15, 1.0, 1.0
+    a, b, rate, mu_j, sigma_j, duration, x0 = 0.05, 0.2, 2.0, -0.1, 0.15, 1.0, 1.0
     model = merton_jump_diffusion(a, b, rate, mu_j, sigma_j)
-    t = np.linspace(0.0, horizon, n_steps + 1)
+    t = np.linspace(0.0, duration, n_steps + 1)
     start = time.perf_counter()
     paths = simulate(model, [x0], t, n_paths, seed=seed, method="jump_adapted_euler")
     elapsed = time.perf_counter() - start
 
     x_t = paths.x[:, -1, 0]
     mean_y = np.exp(mu_j + 0.5 * sigma_j**2)
-    exact_mean = x0 * np.exp(a * horizon + rate * horizon * (mean_y - 1.0))
+    exact_mean = x0 * np.exp(a * duration + rate * duration * (mean_y - 1.0))
     std_err = x_t.std(ddof=1) / np.sqrt(n_paths)
     # exact solution from the same Brownian path and jump marks
     ev = paths.noise.events
     log_jumps = np.zeros(n_paths)
     np.add.at(log_jumps, ev.path, np.log(ev.mark))
-    exact_paths = x0 * np.exp((a - b**2 / 2) * horizon + b * paths.dW[:, :, 0].sum(1) + log_jumps)
+    exact_paths = x0 * np.exp((a - b**2 / 2) * duration + b * paths.dW[:, :, 0].sum(1) + log_jumps)
     summary = {
         "model": "Merton jump diffusion, jump-adapted Euler",
         "parameters": {
@@ -58,7 +58,7 @@ def run_demo(out: Path, n_paths: int, n_steps: int, seed: int) -> dict:
             "rate": rate,
             "mu_j": mu_j,
             "sigma_j": sigma_j,
-            "T": horizon,
+            "T": duration,
             "x0": x0,
         },
         "n_paths": n_paths,
@@ -71,7 +71,7 @@ def run_demo(out: Path, n_paths: int, n_steps: int, seed: int) -> dict:
         "z_score": float((x_t.mean() - exact_mean) / std_err),
         "strong_error_vs_exact": float(np.mean(np.abs(x_t - exact_paths))),
         "jumps": len(ev),
-        "expected_jumps": rate * horizon * n_paths,
+        "expected_jumps": rate * duration * n_paths,
     }
 
     out.mkdir(parents=True, exist_ok=True)

@@ -210,7 +210,7 @@ def weight_matrix(mat: ArrayLike, size: int, name: str) -> NDArray[np.float64]:
     ndarray, shape (size, size)
     """
     try:
-        a = np.asarray(mat, dtype=float)
+        a = np.array(mat, dtype=float)  # a copy: the caller may change its own array later
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be an array of floats, got {mat!r}") from None
     if a.shape == (size,):
@@ -246,7 +246,7 @@ def boolean_mask(mask: ArrayLike | None, shape: tuple[int, ...], name: str = "ma
     """
     if mask is None:
         return None
-    mk = np.asarray(mask)
+    mk = np.array(mask)  # a copy: the caller may change its own array later
     if mk.dtype != bool:
         raise ValueError(f"{name} must be a boolean array, got dtype {mk.dtype}")
     if mk.shape != tuple(shape):
@@ -304,7 +304,7 @@ def time_grid(t: ArrayLike, name: str = "t", min_points: int = 2) -> NDArray[np.
     ndarray, shape (N+1,)
     """
     try:
-        grid = np.asarray(t, dtype=float)
+        grid = np.array(t, dtype=float)  # a copy: the caller may change its own array later
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a 1-d array of times, got {t!r}") from None
     if grid.ndim != 1 or grid.size < min_points:

@@ -84,7 +84,7 @@ def atomic_file(file: str | PathLike) -> Iterator[BinaryIO]:
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, _file_mode())  # mkstemp makes it private; give it the usual mode
+        os.chmod(tmp, _FILE_MODE)  # mkstemp makes it private; give it the usual mode
         try:
             os.replace(tmp, path)
         except OSError as exc:
@@ -95,11 +95,18 @@ def atomic_file(file: str | PathLike) -> Iterator[BinaryIO]:
         raise
 
 
-def _file_mode() -> int:
-    """The mode ``open()`` would give a new file: 0o666 less the umask."""
+def _umask_mode() -> int:
+    """The mode ``open()`` would give a new file: 0o666 less the umask.
+
+    Read once, at import: reading the umask means setting it, and a umask of 0 seen by
+    another thread for that moment would give its new files mode 0o666.
+    """
     mask = os.umask(0)
     os.umask(mask)
     return 0o666 & ~mask
+
+
+_FILE_MODE = _umask_mode()
 
 
 def _tag(kind: str) -> str:

@@ -4,7 +4,7 @@ The test bed of the policy-search family (DESIGN.md §7): every estimator of
 :mod:`fepg.gradients` can be checked against the exact cost, gradient, Fisher
 information and Gaussian-smoothed cost below.
 
-Problem (states ``s``, as every discrete task; N = ``n_steps`` is the horizon H)::
+Problem (states ``s``, as every discrete task; N = ``n_steps`` time steps)::
 
     s_{t+1} = a s_t + b u_t + s_w ξ_t,        ξ_t ~ N(0, 1)   (s_w = 0 allowed)
     u_t     = k s_t + σ ε_t,                  ε_t ~ N(0, 1)   (the Gaussian policy π_k)
@@ -128,8 +128,9 @@ class LinearQuadraticRollouts:
 
     Attributes
     ----------
-    gain : ndarray, shape (K,)
-        The gain k of each rollout (all equal unless per-rollout gains were given).
+    gain : ndarray, shape (K,) or (K, N)
+        The gain k of each rollout (all equal unless per-rollout gains were given), or
+        of each rollout and step when per-step gains were given.
     sigma : float
         The policy's exploration σ.
     states : ndarray, shape (K, N+1)
@@ -200,7 +201,7 @@ class LinearQuadraticTask:
     discount : float
         γ in (0, 1].
     n_steps : int
-        N >= 1, the horizon: controls u_0 .. u_{N−1}.
+        N >= 1 time steps: controls u_0 .. u_{N−1}.
     sigma : float
         Exploration σ >= 0 of the Gaussian policy (σ = 0: deterministic, no scores).
     noise_std : float
@@ -487,8 +488,9 @@ class LinearQuadraticTask:
 
         Parameters
         ----------
-        k : float or array_like, shape (K,)
-            The gain, or one gain per rollout (parameter-space exploration, PGPE).
+        k : float or array_like, shape (K,) or (K, N)
+            The gain, one gain per rollout (parameter-space exploration, PGPE), or one
+            gain k_{i,t} per rollout and step (u_t = k_{i,t} s_t + σ ε_t; PI2).
         n_rollouts : int
             K >= 1.
         seed : int, Generator, SeedSequence or None
@@ -519,9 +521,13 @@ class LinearQuadraticTask:
         gains = finite_array(k, "k")
         if gains.ndim == 0:
             gains = np.full(kk, float(gains))
-        elif gains.shape != (kk,):
-            raise ValueError(f"k must be a number or have shape ({kk},), got shape {gains.shape}")
+        elif gains.shape not in ((kk,), (kk, self.n_steps)):
+            raise ValueError(
+                f"k must be a number or have shape ({kk},) or ({kk}, {self.n_steps}), "
+                f"got shape {gains.shape}"
+            )
         n = self.n_steps
+        step_gains = np.ascontiguousarray(gains.T) if gains.ndim == 2 else None
         # time-major inside the loop (contiguous rows), (K, ·) outside
         explore = self.sigma * noise.exploration.T
         disturb = self.noise_std * noise.system.T
@@ -529,7 +535,7 @@ class LinearQuadraticTask:
         controls = np.empty((n, kk))
         states[0] = self.start_mean + self.start_std * noise.start
         for t in range(n):
-            np.multiply(gains, states[t], out=controls[t])
+            np.multiply(gains if step_gains is None else step_gains[t], states[t], out=controls[t])
             controls[t] += explore[t]
             states[t + 1] = self.a * states[t] + self.b * controls[t] + disturb[t]
         g = self.discount ** np.arange(n + 1, dtype=float)
@@ -565,6 +571,30 @@ class LinearQuadraticTask:
         if th.ndim != 2 or th.shape[0] < 1 or th.shape[1] != 1:
             raise ValueError(f"thetas must have shape (K, 1) (one gain per row), got {th.shape}")
         return self.rollouts(th[:, 0], th.shape[0], seed).cost
+
+    def step_costs(self, thetas: ArrayLike, seed: SeedLike = None) -> NDArray[np.float64]:
+        """Per-step costs of one rollout per row of per-step gains (step-based methods, PI2).
+
+        Parameters
+        ----------
+        thetas : array_like, shape (K, N, 1)
+            The gain k_{i,t} of rollout i at step t (P = 1): u_t = k_{i,t} s_t + σ ε_t.
+        seed : int, Generator, SeedSequence or None
+            Seed of :meth:`draw_noise`: every rollout its own draws.
+
+        Returns
+        -------
+        ndarray, shape (K, N)
+            The discounted step costs (``rollouts(...).step_costs``: the terminal cost
+            in the last column), so a row's sum is the rollout's total cost.
+        """
+        th = finite_array(thetas, "thetas")
+        if th.ndim != 3 or th.shape[0] < 1 or th.shape[1:] != (self.n_steps, 1):
+            raise ValueError(
+                f"thetas must have shape (K, {self.n_steps}, 1) (one gain per rollout and "
+                f"step), got shape {th.shape}"
+            )
+        return self.rollouts(th[:, :, 0], th.shape[0], seed).step_costs
 
     def noiseless_cost(self, theta: ArrayLike) -> float:
         """The exact expected cost J(k) of θ = (k,): the closed form, without sampling noise.

@@ -18,7 +18,9 @@ class LearningResult:
     Attributes
     ----------
     thetas : ndarray, shape (U+1, *theta_shape)
-        θ before each update and after the last.
+        θ before each update and after the last; the per-step loop :func:`run_online`
+        keeps θ before every step and after the last, (N+1, d, m). :attr:`n_updates`
+        counts the history's entries.
     costs : ndarray, shape (N,) or (U,)
         The learning curve: the cost of every step where the loop runs along one
         ongoing trajectory (:func:`run_online`, :func:`run_reinforce_online`,
