@@ -24,12 +24,15 @@ from fepg.tasks import linear_quadratic_task
 from fepg.train import (
     CEM,
     CMAES,
+    PI2,
     PIBB,
     AskTell,
     EpisodicREPS,
     ParameterGradient,
     PoWER,
     optimize,
+    optimize_steps,
+    pi2_weights,
     pibb_weights,
     reps_weights,
 )
@@ -397,3 +400,85 @@ def test_power_refuses_bad_settings(kwargs, name):
         PoWER([0.0], settings.pop("std0"), **settings)
     with pytest.raises(TypeError, match="elite"):
         PoWER([0.0], 1.0, elite=0.2)
+
+
+# -- PI2 (Theodorou, Buchli & Schaal 2010), step-based ------------------------------------
+
+
+def test_pi2_with_equal_costs_steps_by_the_time_averaged_mean_noise():
+    n = TASK.n_steps
+    pi2 = PI2([0.3, -0.2], 0.5, n, n_rollouts=6, seed=0)
+    thetas = pi2.ask()
+    eps = thetas - np.array([0.3, -0.2])
+    pi2.tell(thetas, np.full((6, n), 1.25))
+    weights = np.arange(n, 0, -1.0)  # N − t
+    expected = np.array([0.3, -0.2]) + weights @ eps.mean(0) / weights.sum()
+    np.testing.assert_allclose(pi2.mean, expected, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(pi2.std, [0.5, 0.5])
+
+
+def test_pi2_weights_are_the_normalised_exponential_of_the_cost_to_go():
+    costs = np.random.default_rng(8).exponential(size=(7, 5))
+    w = pi2_weights(costs, 10.0)
+    to_go = np.array([[row[t:].sum() for t in range(5)] for row in costs])
+    for t in range(5):
+        np.testing.assert_allclose(w[:, t], pibb_weights(to_go[:, t], 10.0), rtol=1e-12)
+    greedy = pi2_weights(costs, math.inf)
+    np.testing.assert_array_equal(greedy, (to_go == to_go.min(0)).astype(float))
+    # a step whose costs to go tie is uniform, the others are not affected
+    tied = costs.copy()
+    tied[:, -1] = 2.0
+    np.testing.assert_array_equal(pi2_weights(tied, 10.0)[:, -1], np.full(7, 1 / 7))
+
+
+def test_lq_step_costs_are_the_rollouts_with_per_step_gains():
+    gains = np.random.default_rng(1).normal(-1.5, 0.3, size=(4, TASK.n_steps, 1))
+    costs = TASK.step_costs(gains, 3)
+    np.testing.assert_array_equal(costs, TASK.rollouts(gains[:, :, 0], 4, 3).step_costs)
+    constant = np.full((4, TASK.n_steps, 1), -1.2)  # one gain per rollout: the usual rollouts
+    np.testing.assert_allclose(
+        TASK.step_costs(constant, 3).sum(1), TASK.costs(np.full((4, 1), -1.2), 3), rtol=1e-14
+    )
+    with pytest.raises(ValueError, match="thetas"):
+        TASK.step_costs(np.zeros((4, TASK.n_steps)), 0)
+
+
+# PI2 on the LQ task: K = 20, σ = 0.3 per step (fixed), h = 10, 8000 rollouts from k0 = 0.
+# Its final gain random-walks around k* (seeds 0..9: |k − k*| from 0.05 to 0.56,
+# median 0.25), so the stated tolerance is 0.4|k*|, not the family's 0.15|k*|.
+def test_pi2_approaches_the_optimal_gain_on_nine_of_ten_seeds():
+    errors = []
+    for s in SEEDS:
+        pi2 = PI2([0.0], 0.3, TASK.n_steps, n_rollouts=20, seed=s)
+        result = optimize_steps(pi2, TASK, max_rollouts=8000, seed=100 + s)
+        assert result.rollouts <= 8000
+        errors.append(abs(result.theta[0] - K_STAR))
+    assert sum(e <= 0.4 * abs(K_STAR) for e in errors) >= 9, f"PI2: {np.round(errors, 3)}"
+    again = optimize_steps(PI2([0.0], 0.3, TASK.n_steps, seed=1), TASK, max_rollouts=50, seed=2)
+    twice = optimize_steps(PI2([0.0], 0.3, TASK.n_steps, seed=1), TASK, max_rollouts=50, seed=2)
+    np.testing.assert_array_equal(again.thetas, twice.thetas)
+    np.testing.assert_array_equal(again.history["steps"], again.history["rollouts"] * 20)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"std0": 0.0}, "std0"),
+        ({"n_steps": 0}, "n_steps"),
+        ({"n_rollouts": 0}, "n_rollouts"),
+        ({"eliteness": -1.0}, "eliteness"),
+        ({"decay": 1.5}, "decay"),
+        ({"min_std": -0.1}, "min_std"),
+    ],
+)
+def test_pi2_refuses_bad_settings(kwargs, name):
+    settings = {"std0": 1.0, "n_steps": 20, **kwargs}
+    with pytest.raises(ValueError, match=name):
+        PI2([0.0], settings.pop("std0"), settings.pop("n_steps"), **settings)
+    with pytest.raises(TypeError, match="elite"):
+        PI2([0.0], 1.0, 20, elite=0.2)
+    pi2 = PI2([0.0], 1.0, 20, n_rollouts=4)
+    with pytest.raises(ValueError, match="step_costs"):
+        pi2.tell(pi2.ask(), np.zeros((4, 19)))
+    with pytest.raises(TypeError, match="step_costs"):
+        optimize_steps(pi2, object(), max_rollouts=10)

@@ -12,7 +12,8 @@
 - Parameter-space methods on one ask/tell interface (:class:`AskTell`), run by
   :func:`optimize` on a :class:`CostTask`: :class:`CEM`, :class:`PIBB`,
   :class:`EpisodicREPS`, :class:`CMAES` (needs ``cma``), :class:`ParameterGradient`
-  (PGPE) and :class:`PoWER`.
+  (PGPE) and :class:`PoWER`; the step-based :class:`PI2` (per-step costs) is run by
+  :func:`optimize_steps`.
 
 The protocols of what the loops accept (system, feature map, task, step rule) are
 :class:`System`, :class:`FeatureMap`, :class:`RolloutTask` and :class:`StepRule`.
@@ -27,6 +28,7 @@ from ._loop import FixedStep, LineSearch, train
 from ._optimize import CostTask, optimize
 from ._parameter_gradient import ParameterGradient
 from ._pgsd import run_episodic, run_online
+from ._pi2 import PI2, optimize_steps, pi2_weights
 from ._pibb import PIBB, PIBB_COVARIANCE_UPDATES, pibb_weights
 from ._power import POWER_STD_UPDATES, PoWER
 from ._protocols import Estimator, FeatureMap, RolloutTask, StepRule, System
@@ -38,6 +40,7 @@ __all__ = [
     "CEM",
     "CMAES",
     "COVARIANCES",
+    "PI2",
     "PIBB",
     "PIBB_COVARIANCE_UPDATES",
     "POWER_STD_UPDATES",
@@ -57,6 +60,8 @@ __all__ = [
     "jump_sign_update",
     "learn_jump",
     "optimize",
+    "optimize_steps",
+    "pi2_weights",
     "pibb_weights",
     "reinforce_gradient",
     "reps_weights",

@@ -1,0 +1,286 @@
+r"""PI2 (Theodorou, Buchli & Schaal 2010), step-based, and its loop :func:`optimize_steps`.
+
+Theodorou, Buchli & Schaal, "A generalized path integral control approach to
+reinforcement learning", JMLR 11 (2010), Table 1. The policy is u_t = g_tᵀ(θ + ε_t)
+with exploration ε_{i,t} ~ N(0, σ² I) in parameter space, drawn afresh at every
+step t of every rollout i. From the per-step costs C_{i,t} of K rollouts::
+
+    S_{i,t} = Σ_{t′ ≥ t} C_{i,t′}                                   (cost to go)
+    P_{i,t} = exp(−h (S_{i,t} − min_j S_{j,t}) / (max_j S_{j,t} − min_j S_{j,t})),
+              normalised over i (uniform at a step where all S_{i,t} are equal)
+    δθ_t    = Σ_i P_{i,t} M_{i,t} ε_{i,t}
+    δθ      = Σ_{t<N} (N − t) δθ_t / Σ_{t<N} (N − t)        (time average, weights N − t)
+    θ′      = θ + δθ,        σ′ = λ σ
+
+with h = 10 (the reference implementation's exponent; dmpbbo's eliteness) and the
+paper's weighting by the number of remaining steps N − t. The projection
+M_{i,t} = g_t g_tᵀ / (g_tᵀ g_t) is the identity here: for one gain (P = 1, u = k s)
+it is 1 wherever s_t ≠ 0, and for several parameters the caller's basis would be
+needed, which this interface does not pass (the update is then the unprojected PI2
+average). The per-basis activation weights of the paper's time average are 1 (one
+"basis", the state).
+
+Ask/tell. PI2 asks for one θ and K rollouts with per-step parameters:
+``ask() -> thetas (K, N, P)``, θ_{i,t} = θ + ε_{i,t}; it is told their per-step costs,
+``tell(thetas (K, N, P), step_costs (K, N))`` (the index t of a step cost is that of the
+control it charges, the terminal cost in the last column), and recovers
+ε_{i,t} = θ_{i,t} − θ. :func:`optimize_steps` runs it on a task with
+``step_costs(thetas (K, N, P), seed) -> (K, N)``
+(:meth:`fepg.tasks.LinearQuadraticTask.step_costs`).
+
+Defaults: h = 10, λ = 1 (σ fixed, as the paper), K = 10 rollouts per update (a setting
+of this package), min_std = 0.
+
+Exact limit: when all costs are equal, P_{i,t} = 1/K and δθ is exactly the
+(N − t)-weighted time average of the sample means ε̄_t = (1/K) Σ_i ε_{i,t}, zero in
+expectation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fepg.sde import SeedLike, root_seed
+from fepg.sde.checks import count, finite_array, flag, nonnegative, positive
+
+from ._ask_tell import generator, start
+from ._result import History, LearningResult
+
+__all__ = ["PI2", "optimize_steps", "pi2_weights"]
+
+_FIXED = ("update", "rollouts", "steps", "cost", "mean_cost", "grad_norm", "step_size", "seconds")
+
+
+def pi2_weights(step_costs: ArrayLike, eliteness: float) -> NDArray[np.float64]:
+    """The per-step PI2 weights P_{i,t} of the costs to go (module docstring).
+
+    Parameters
+    ----------
+    step_costs : array_like, shape (K, N)
+        C_{i,t}, finite.
+    eliteness : float
+        h > 0, or ``math.inf`` (all the weight on the lowest cost to go, ties shared).
+
+    Returns
+    -------
+    ndarray, shape (K, N)
+        Each column sums to 1; uniform in a column whose costs to go are equal.
+    """
+    c = np.asarray(step_costs, dtype=float)
+    to_go = np.cumsum(c[:, ::-1], axis=1)[:, ::-1]
+    lo = to_go.min(axis=0)
+    span = to_go.max(axis=0) - lo
+    flat = span == 0
+    x = (to_go - lo) / np.where(flat, 1.0, span)
+    w = (x == 0).astype(float) if math.isinf(eliteness) else np.exp(-eliteness * x)
+    w[:, flat] = 1.0
+    return w / w.sum(axis=0)
+
+
+class PI2:
+    """PI2: per-step cost-to-go weighting of per-step parameter noise (module docstring).
+
+    Parameters
+    ----------
+    theta0 : array_like, shape (P,)
+        θ₀, the start.
+    std0 : float or array_like, shape (P,)
+        σ₀ > 0 in every entry: the std of ε_{i,t}.
+    n_steps : int
+        N >= 1, the steps of every rollout (the task's).
+    n_rollouts : int
+        K >= 1 rollouts per update; default 10.
+    eliteness : float
+        h > 0 (``math.inf``: greedy per step); default 10.
+    decay : float
+        λ in (0, 1]: σ ← max(λ σ, min_std) after each update; default 1.
+    min_std : float or array_like, shape (P,)
+        Lower bound >= 0 of σ; default 0.
+    seed : int, Generator, SeedSequence or None
+        Seed of the method's own Generator.
+    """
+
+    def __init__(
+        self,
+        theta0: ArrayLike,
+        std0: ArrayLike,
+        n_steps: int,
+        *,
+        n_rollouts: int = 10,
+        eliteness: float = 10.0,
+        decay: float = 1.0,
+        min_std: ArrayLike = 0.0,
+        seed: SeedLike = None,
+    ) -> None:
+        self._mean, self._std = start(theta0, std0)
+        self.n_steps = count(n_steps, "n_steps")
+        self.n_rollouts = count(n_rollouts, "n_rollouts")
+        if isinstance(eliteness, float) and eliteness == math.inf:
+            self.eliteness = math.inf
+        else:
+            self.eliteness = positive(eliteness, "eliteness")
+        lam = positive(decay, "decay")
+        if lam > 1:
+            raise ValueError(f"decay must be in (0, 1], got {decay!r}")
+        self.decay = lam
+        if np.ndim(min_std) == 0:
+            self.min_std = np.full(self._mean.size, nonnegative(min_std, "min_std"))
+        else:
+            self.min_std = finite_array(min_std, "min_std")
+            if self.min_std.shape != self._mean.shape or np.any(self.min_std < 0):
+                raise ValueError(
+                    f"min_std must be a number >= 0 or {self._mean.shape} numbers >= 0, "
+                    f"got {min_std!r}"
+                )
+        self._rng = generator(seed)
+        weights = np.arange(self.n_steps, 0, -1, dtype=float)  # N − t, t = 0 .. N−1
+        self._time_weights = weights / weights.sum()
+
+    def __repr__(self) -> str:
+        return (
+            f"PI2(n_steps={self.n_steps}, n_rollouts={self.n_rollouts}, "
+            f"eliteness={self.eliteness}, decay={self.decay}, min_std={self.min_std.tolist()})"
+        )
+
+    @property
+    def n_params(self) -> int:
+        """P, the number of parameters."""
+        return int(self._mean.size)
+
+    @property
+    def mean(self) -> NDArray[np.float64]:
+        """θ, shape (P,) (a copy)."""
+        return self._mean.copy()
+
+    @property
+    def std(self) -> NDArray[np.float64]:
+        """σ, shape (P,) (a copy)."""
+        return self._std.copy()
+
+    def ask(self) -> NDArray[np.float64]:
+        """Per-step parameters θ_{i,t} = θ + σ ∘ ξ_{i,t}, ξ ~ N(0, I), shape (K, N, P)."""
+        xi = self._rng.standard_normal((self.n_rollouts, self.n_steps, self.n_params))
+        return self._mean + xi * self._std
+
+    def tell(self, thetas: ArrayLike, step_costs: ArrayLike) -> dict[str, float]:
+        """The PI2 update from the per-step costs of the last ask's rollouts.
+
+        Parameters
+        ----------
+        thetas : array_like, shape (K, N, P)
+            The per-step parameters evaluated (ε_{i,t} = θ_{i,t} − θ).
+        step_costs : array_like, shape (K, N)
+            C_{i,t}, each rollout's cost of step t.
+
+        Returns
+        -------
+        dict of str to float
+            ``"std"`` (root mean square of σ), ``"step_norm"`` (|δθ|) and ``"ess"``
+            (the mean over steps of 1 / Σ_i P_{i,t}²).
+        """
+        shape = (self.n_rollouts, self.n_steps, self.n_params)
+        th = finite_array(thetas, "thetas")
+        if th.shape != shape:
+            raise ValueError(
+                f"thetas must have shape {shape} (n_rollouts, n_steps, P), got shape {th.shape}"
+            )
+        c = finite_array(step_costs, "step_costs")
+        if c.shape != shape[:2]:
+            raise ValueError(
+                f"step_costs must have shape {shape[:2]} (n_rollouts, n_steps), got shape {c.shape}"
+            )
+        w = pi2_weights(c, self.eliteness)  # (K, N)
+        eps = th - self._mean
+        per_step = np.einsum("kt,ktp->tp", w, eps)  # δθ_t, (N, P)
+        step = self._time_weights @ per_step
+        self._mean = self._mean + step
+        self._std = np.maximum(self.decay * self._std, self.min_std)
+        return {
+            "std": float(np.sqrt(np.mean(self._std**2))),
+            "step_norm": float(np.linalg.norm(step)),
+            "ess": float(np.mean(1.0 / (w**2).sum(axis=0))),
+        }
+
+
+def optimize_steps(
+    method: PI2,
+    task: Any,
+    *,
+    max_rollouts: int,
+    seed: SeedLike = None,
+    monitor: bool = True,
+) -> LearningResult:
+    """Run a step-based method (:class:`PI2`) on a task until the rollout budget is spent.
+
+    As :func:`fepg.train.optimize`, with per-step data: each update asks for K rollouts
+    of per-step parameters, has the task roll them out
+    (``task.step_costs(thetas (K, N, P), seed) -> (K, N)``, update i with the child ``i``
+    of ``root_seed(seed)``) and tells the method the per-step costs.
+
+    Parameters
+    ----------
+    method : PI2
+        The method (its own ``seed`` draws the exploration).
+    task : object
+        With ``step_costs(thetas, seed)``; ``noiseless_cost(theta)`` is used when present
+        (e.g. :class:`fepg.tasks.LinearQuadraticTask`).
+    max_rollouts : int
+        >= 0; stop before an update would exceed this many rollouts.
+    seed : int, Generator, SeedSequence or None
+        The task's noise.
+    monitor : bool
+        Record ``task.noiseless_cost(method.mean)`` after each update (not counted).
+
+    Returns
+    -------
+    LearningResult
+        ``thetas`` (U+1, P), ``costs`` (U,) the monitored cost, ``history`` with the
+        keys of :func:`fepg.train.optimize` (``"mean_cost"``: the batch mean of the
+        rollouts' total costs) and the method's diagnostics.
+    """
+    if not isinstance(method, PI2):
+        raise TypeError(f"method must be a fepg.train.PI2, got {type(method).__name__}")
+    if not callable(getattr(task, "step_costs", None)):
+        raise TypeError(
+            f"task must have step_costs(thetas, seed) (e.g. fepg.tasks.linear_quadratic_task()),"
+            f" got {type(task).__name__}"
+        )
+    budget = count(max_rollouts, "max_rollouts", minimum=0)
+    monitor = flag(monitor, "monitor")
+    noiseless = getattr(task, "noiseless_cost", None) if monitor else None
+    root = root_seed(seed)
+    history = History(*_FIXED)
+    thetas = [method.mean]
+    used, update = 0, 0
+    k, n = method.n_rollouts, method.n_steps
+    while used + k <= budget:
+        asked = method.ask()
+        seq = np.random.SeedSequence(root.entropy, spawn_key=(*root.spawn_key, update))
+        costs = np.asarray(task.step_costs(asked, seq), dtype=float)
+        if costs.shape != (k, n) or not np.all(np.isfinite(costs)):
+            raise ValueError(
+                f"task.step_costs returned shape {costs.shape}"
+                f"{' holding NaN or inf' if costs.shape == (k, n) else ''}; "
+                f"expected ({k}, {n}) finite costs"
+            )
+        info = method.tell(asked, costs)
+        used += k
+        mean = method.mean
+        history.append(
+            update=update,
+            rollouts=used,
+            steps=used * n,
+            cost=float(noiseless(mean)) if noiseless is not None else np.nan,
+            mean_cost=float(costs.sum(axis=1).mean()),
+            grad_norm=np.nan,
+            step_size=np.nan,
+            **info,
+        )
+        thetas.append(mean)
+        update += 1
+    arrays = history.arrays()
+    return LearningResult(np.array(thetas), arrays["cost"], arrays)
