@@ -122,11 +122,6 @@ class PrimitiveTask:
         return self.primitive.n_params
 
     @property
-    def n_steps(self) -> int:
-        """N, the time steps of one rollout."""
-        return self.t.size - 1
-
-    @property
     def duration(self) -> float:
         """T = t_N − t_0 in seconds."""
         return float(self.t[-1] - self.t[0])
