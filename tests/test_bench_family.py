@@ -1,0 +1,59 @@
+"""The ranking harness benchmarks/bench_family.py: serial and parallel jobs agree; --quick runs."""
+
+from __future__ import annotations
+
+import pathlib
+import subprocess
+import sys
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pytest
+
+BENCHMARKS = pathlib.Path(__file__).resolve().parents[1] / "benchmarks"
+SCRIPT = BENCHMARKS / "bench_family.py"
+
+
+@pytest.fixture(scope="module")
+def family():
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        import bench_family
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+    return bench_family
+
+
+def test_serial_and_parallel_jobs_give_identical_results(family):
+    jobs = [
+        ("free energy", "via point", 0, 100.0, 40),
+        ("PI^BB", "via point", 1, 300.0, 40),
+        ("REPS", "rhythmic", 2, 30.0, 30),
+    ]
+    serial = family.run_jobs(jobs)
+    with ProcessPoolExecutor(2) as pool:
+        parallel = family.run_jobs(jobs, pool)
+    for (r1, m1, _), (r2, m2, _) in zip(serial, parallel, strict=True):
+        np.testing.assert_array_equal(r1, r2)  # wall times apart, bit for bit
+        np.testing.assert_array_equal(m1, m2)
+    assert serial[0][0][-1] == 40  # K = 10: four updates within 40 rollouts
+
+
+def test_the_order_statistic_interval_of_the_median(family):
+    med, lo, hi, coverage = family.median_interval(np.arange(10.0, 0.0, -1.0))
+    assert (med, lo, hi) == (5.5, 2.0, 9.0)  # [x_(2), x_(9)] for n = 10
+    assert coverage == pytest.approx(1 - 2 * 11 / 1024)
+
+
+@pytest.mark.slow
+def test_quick_mode_runs(tmp_path):
+    out = tmp_path / "family.txt"
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--out", str(out), "--plot", str(tmp_path)],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    text = out.read_text(encoding="utf-8")
+    assert "regime (b)" in text.lower() and "## Targets" in text
+    assert (tmp_path / "family_via_point.png").exists()
+    assert (tmp_path / "family_rhythmic.png").exists()
