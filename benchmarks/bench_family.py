@@ -190,7 +190,8 @@ def tune(grids, seeds, budgets, executor):
     out = run_jobs(jobs, executor)
     scores: dict = {}
     for (m, t, _, s, budget), (rollouts, metrics, _) in zip(jobs, out, strict=True):
-        scores.setdefault((m, t, s), []).append((to_99(rollouts, metrics, budget)[0], metrics[-1]))
+        hit = to_99(rollouts, metrics, budget)[0]
+        scores.setdefault((m, t, s), []).append((hit, metrics[-1] / metrics[0]))
     chosen, lines = {}, []
     for (m, t), grid in grids.items():
         key = {s: (np.median([a for a, _ in scores[m, t, s]]),
