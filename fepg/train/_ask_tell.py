@@ -21,13 +21,14 @@ square root; ``std`` for a diagonal Σ).
 
 from __future__ import annotations
 
+import math
 from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike, root_seed
-from fepg.sde.checks import count, finite_array, nonnegative
+from fepg.sde.checks import count, finite_array, nonnegative, positive
 
 __all__ = ["COVARIANCES", "AskTell"]
 
@@ -103,6 +104,35 @@ def told(
     if c.shape != (n_rollouts,):
         raise ValueError(f"costs must have shape ({n_rollouts},), got shape {c.shape}")
     return th, c
+
+
+def eliteness_value(eliteness: float) -> float:
+    """The eliteness h of the exponential weights: > 0, or ``math.inf`` (greedy)."""
+    if isinstance(eliteness, float) and eliteness == math.inf:
+        return math.inf
+    return positive(eliteness, "eliteness")
+
+
+class DiagonalSearch:
+    """μ and a diagonal σ (P,), read-only from outside: what PoWER and PI2 keep."""
+
+    _mean: NDArray[np.float64]
+    _std: NDArray[np.float64]
+
+    @property
+    def n_params(self) -> int:
+        """P, the number of parameters."""
+        return int(self._mean.size)
+
+    @property
+    def mean(self) -> NDArray[np.float64]:
+        """μ, shape (P,) (a copy)."""
+        return self._mean.copy()
+
+    @property
+    def std(self) -> NDArray[np.float64]:
+        """σ, shape (P,) (a copy)."""
+        return self._std.copy()
 
 
 def min_std_bound(min_std: ArrayLike, n_params: int) -> NDArray[np.float64]:

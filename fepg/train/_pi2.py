@@ -45,9 +45,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike, root_seed
-from fepg.sde.checks import count, finite_array, flag, nonnegative, positive
+from fepg.sde.checks import count, finite_array, flag, positive
 
-from ._ask_tell import generator, start
+from ._ask_tell import DiagonalSearch, eliteness_value, generator, min_std_bound, start
 from ._result import History, LearningResult
 
 __all__ = ["PI2", "optimize_steps", "pi2_weights"]
@@ -81,7 +81,7 @@ def pi2_weights(step_costs: ArrayLike, eliteness: float) -> NDArray[np.float64]:
     return w / w.sum(axis=0)
 
 
-class PI2:
+class PI2(DiagonalSearch):
     """PI2: per-step cost-to-go weighting of per-step parameter noise (module docstring).
 
     Parameters
@@ -119,23 +119,12 @@ class PI2:
         self._mean, self._std = start(theta0, std0)
         self.n_steps = count(n_steps, "n_steps")
         self.n_rollouts = count(n_rollouts, "n_rollouts")
-        if isinstance(eliteness, float) and eliteness == math.inf:
-            self.eliteness = math.inf
-        else:
-            self.eliteness = positive(eliteness, "eliteness")
+        self.eliteness = eliteness_value(eliteness)
         lam = positive(decay, "decay")
         if lam > 1:
             raise ValueError(f"decay must be in (0, 1], got {decay!r}")
         self.decay = lam
-        if np.ndim(min_std) == 0:
-            self.min_std = np.full(self._mean.size, nonnegative(min_std, "min_std"))
-        else:
-            self.min_std = finite_array(min_std, "min_std")
-            if self.min_std.shape != self._mean.shape or np.any(self.min_std < 0):
-                raise ValueError(
-                    f"min_std must be a number >= 0 or {self._mean.shape} numbers >= 0, "
-                    f"got {min_std!r}"
-                )
+        self.min_std = min_std_bound(min_std, self._mean.size)
         self._rng = generator(seed)
         weights = np.arange(self.n_steps, 0, -1, dtype=float)  # N − t, t = 0 .. N−1
         self._time_weights = weights / weights.sum()
@@ -145,21 +134,6 @@ class PI2:
             f"PI2(n_steps={self.n_steps}, n_rollouts={self.n_rollouts}, "
             f"eliteness={self.eliteness}, decay={self.decay}, min_std={self.min_std.tolist()})"
         )
-
-    @property
-    def n_params(self) -> int:
-        """P, the number of parameters."""
-        return int(self._mean.size)
-
-    @property
-    def mean(self) -> NDArray[np.float64]:
-        """θ, shape (P,) (a copy)."""
-        return self._mean.copy()
-
-    @property
-    def std(self) -> NDArray[np.float64]:
-        """σ, shape (P,) (a copy)."""
-        return self._std.copy()
 
     def ask(self) -> NDArray[np.float64]:
         """Per-step parameters θ_{i,t} = θ + σ ∘ ξ_{i,t}, ξ ~ N(0, I), shape (K, N, P)."""

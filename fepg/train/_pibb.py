@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray
 from fepg.sde import SeedLike
 from fepg.sde.checks import positive
 
-from ._ask_tell import GaussianSearch, min_std_bound, told
+from ._ask_tell import GaussianSearch, eliteness_value, min_std_bound, told
 
 __all__ = ["PIBB", "PIBB_COVARIANCE_UPDATES", "pibb_weights"]
 
@@ -116,10 +116,7 @@ class PIBB(GaussianSearch):
         seed: SeedLike = None,
     ) -> None:
         super().__init__(theta0, std0, n_rollouts, covariance, seed)
-        if isinstance(eliteness, float) and eliteness == math.inf:
-            self.eliteness = math.inf
-        else:
-            self.eliteness = positive(eliteness, "eliteness")
+        self.eliteness = eliteness_value(eliteness)
         if covariance_update not in PIBB_COVARIANCE_UPDATES:
             raise ValueError(
                 f"covariance_update must be one of {PIBB_COVARIANCE_UPDATES}, "

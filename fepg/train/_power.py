@@ -34,16 +34,15 @@ pool; with ``memory=1`` and n_b = K, the update is PI^BB's mean update.
 
 from __future__ import annotations
 
-import math
 from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike
-from fepg.sde.checks import count, positive
+from fepg.sde.checks import count
 
-from ._ask_tell import generator, min_std_bound, start, told
+from ._ask_tell import DiagonalSearch, eliteness_value, generator, min_std_bound, start, told
 from ._pibb import pibb_weights
 
 __all__ = ["POWER_STD_UPDATES", "PoWER"]
@@ -52,7 +51,7 @@ POWER_STD_UPDATES: tuple[str, ...] = ("fixed", "adapt")
 """The exploration updates of :class:`PoWER`."""
 
 
-class PoWER:
+class PoWER(DiagonalSearch):
     """PoWER: reward-weighted mean update over the best samples of the recent updates.
 
     Parameters
@@ -94,10 +93,7 @@ class PoWER:
         self._mean, self._std = start(theta0, std0)
         self.n_rollouts = count(n_rollouts, "n_rollouts")
         self.n_best = count(n_best, "n_best")
-        if isinstance(eliteness, float) and eliteness == math.inf:
-            self.eliteness = math.inf
-        else:
-            self.eliteness = positive(eliteness, "eliteness")
+        self.eliteness = eliteness_value(eliteness)
         self.memory = None if memory is None else count(memory, "memory")
         if std_update not in POWER_STD_UPDATES:
             raise ValueError(f"std_update must be one of {POWER_STD_UPDATES}, got {std_update!r}")
@@ -112,21 +108,6 @@ class PoWER:
             f"eliteness={self.eliteness}, memory={self.memory}, "
             f"std_update={self.std_update!r}, min_std={self.min_std.tolist()})"
         )
-
-    @property
-    def n_params(self) -> int:
-        """P, the number of parameters."""
-        return int(self._mean.size)
-
-    @property
-    def mean(self) -> NDArray[np.float64]:
-        """μ, shape (P,) (a copy)."""
-        return self._mean.copy()
-
-    @property
-    def std(self) -> NDArray[np.float64]:
-        """σ, shape (P,) (a copy)."""
-        return self._std.copy()
 
     def ask(self) -> NDArray[np.float64]:
         """K samples θ_i = μ + σ ∘ ε_i, shape (K, P)."""
