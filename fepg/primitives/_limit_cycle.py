@@ -7,8 +7,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde.checks import positive
 
-from ._base import MovementPrimitive, demonstration
+from ._base import MovementPrimitive
 from ._basis import von_mises_basis, von_mises_features
+from ._demonstration import demonstration
 
 __all__ = ["LimitCycle"]
 

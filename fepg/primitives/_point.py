@@ -9,8 +9,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde.checks import positive
 
-from ._base import MovementPrimitive, demonstration
+from ._base import MovementPrimitive
 from ._basis import gaussian_basis, gaussian_features
+from ._demonstration import demonstration
 
 __all__ = ["ALPHA_ONE_PERCENT", "PointAttractor"]
 
