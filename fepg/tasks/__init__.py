@@ -28,12 +28,8 @@ from ._arm import (
 from ._car import CAR_FEATURE_NAMES, CAR_SIGN_MATRIX, CAR_STATE_WEIGHTS, CarFeatures, car_tracking
 from ._control_costs import ControlCost
 from ._jump import JumpTask, jump_success_rate, jump_task
-from ._linear_quadratic import (
-    LinearQuadraticNoise,
-    LinearQuadraticRollouts,
-    LinearQuadraticTask,
-    linear_quadratic_task,
-)
+from ._linear_quadratic import LinearQuadraticTask, linear_quadratic_task
+from ._linear_quadratic_data import LinearQuadraticNoise, LinearQuadraticRollouts
 from ._primitive_task import Batch, PrimitiveTask
 from ._rhythmic import rhythmic_task
 from ._tracking import TrackingTask
