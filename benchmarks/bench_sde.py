@@ -12,12 +12,18 @@ Compared in one run, at K = 1000 paths x N = 1000 steps:
 - fepg with a general callable returning K separate matrices (a C-contiguous
   (K, 3, 3) array made once per K), which Euler applies with ``einsum``, the cost of
   a C that really differs from path to path;
+- the three again on one thread (``background_draw=False``): by default fepg draws the
+  increments on a second thread while it integrates (numpy's generators release the
+  GIL), so the default figures use two cores and the one-thread figures one, like the
+  floor;
 - both again replaying the recorded noise (``noise=paths.noise``), i.e. the
   integration loop alone, as sdeint gets its dW for free;
 - ``sdeint.itoEuler`` path by path, fed the same dW, timed on a subset of paths
   and scaled linearly to K;
 - the floor: ``rng.standard_normal((K, N, 3))`` alone;
-- when importable (``pip install -e .[benchmarks]``), what a user would pick instead:
+- at the end, in a group of their own (their thread pools keep spinning after each
+  call and would take the core of fepg's draw thread), when importable
+  (``pip install -e .[benchmarks]``), what a user would pick instead:
   diffrax (``jax.jit`` of ``jax.vmap`` over paths, ``UnsafeBrownianPath``, Euler,
   every step saved, float64) and torchsde (``sdeint``, Euler, batched, float64), both
   on the CPU, compiled/warmed up before timing, with their own random numbers.
@@ -28,7 +34,8 @@ The same comparison of fepg with the floor is repeated at K = 10^4 paths (ten
 
 Targets: fepg additive <= 1.5x the floor at K = 1000 and at K = 10^4, fepg with
 a general callable diffusion <= 2x, both including drawing the noise (the general
-verdict is printed for both general callables).
+verdict is printed for both general callables, and every verdict for the default and
+for one thread).
 
 Run:  python benchmarks/bench_sde.py            (full, ~1-2 min on 2 cores)
       python benchmarks/bench_sde.py --quick    (smoke run, a few seconds)
@@ -268,42 +275,33 @@ def verdict(value: float, target: float) -> str:
     return "MET" if value <= target else f"MISSED by {value / target:.2f}x"
 
 
-def timing_table(
-    k: int, n_steps: int, n_subset: int, repeats: int, others: bool
-) -> dict[str, float]:
+def timing_table(k: int, n_steps: int, n_subset: int, repeats: int) -> dict[str, float]:
     t = grid(n_steps)
     recorded = run_fepg("additive", k, n_steps).noise
     dw_subset = recorded.dW[:n_subset]
     rng = np.random.default_rng(SEED)
+    one = {"background_draw": False}
     cases: dict[str, Callable[[], object]] = {
         "fepg additive": lambda: run_fepg("additive", k, n_steps),
         "fepg general": lambda: run_fepg("general", k, n_steps),
         "fepg general, per-path C": lambda: run_fepg("per-path", k, n_steps),
+        "additive, one thread": lambda: run_fepg("additive", k, n_steps, **one),
+        "general, one thread": lambda: run_fepg("general", k, n_steps, **one),
+        "per-path C, one thread": lambda: run_fepg("per-path", k, n_steps, **one),
         "fepg additive, replay dW": lambda: simulate(MODELS["additive"], X0, t, k, noise=recorded),
         "fepg general, replay dW": lambda: simulate(MODELS["general"], X0, t, k, noise=recorded),
         "fepg per-path, replay dW": lambda: simulate(MODELS["per-path"], X0, t, k, noise=recorded),
         "sdeint itoEuler": lambda: run_sdeint(dw_subset, t),
         "floor: standard_normal": lambda: rng.standard_normal((k, n_steps, 3)),
     }
-    missing = []
-    if others:
-        for name, make in (("diffrax jit+vmap", make_diffrax), ("torchsde sdeint", make_torchsde)):
-            fn = make(k, n_steps)
-            if fn is None:
-                missing.append(name.split()[0])
-            else:
-                cases[name] = fn
     res = best_of_interleaved(cases, repeats)
     sub = res["sdeint itoEuler"]
     res["sdeint itoEuler"] = sub * k / n_subset
 
     sd, floor = res["sdeint itoEuler"], res["floor: standard_normal"]
-    fa, fg = res["fepg additive"], res["fepg general"]
-    fp = res["fepg general, per-path C"]
+    fa = res["fepg additive"]
     print(f"== time, K = {k} paths x N = {n_steps} steps (best of {repeats}, interleaved) ==")
     print(f"sdeint timed on {n_subset} paths ({sub:.4f} s), scaled x{k / n_subset:g} to K")
-    if missing:
-        print(f"not installed, not timed: {', '.join(missing)} (pip install -e .[benchmarks])")
     print(f"{'':<26}{'seconds':>10}{'sdeint/this':>13}{'this/floor':>12}{'this/fepg add':>15}")
     for name, sec in res.items():
         print(f"{name:<26}{sec:>10.4f}{sd / sec:>12.1f}x{sec / floor:>11.2f}x{sec / fa:>14.2f}x")
@@ -316,21 +314,75 @@ def timing_table(
         f"  >= 50x faster than sdeint        : {speedup:6.1f}x  "
         + ("MET" if speedup >= 50 else f"MISSED by {50 / speedup:.2f}x")
     )
-    print(f"  additive <= 1.5x of the floor    : {fa / floor:6.2f}x  {verdict(fa / floor, 1.5)}")
-    print(f"  general  <= 2x of the floor      : {fg / floor:6.2f}x  {verdict(fg / floor, 2.0)}")
-    print(f"  per-path C <= 2x of the floor    : {fp / floor:6.2f}x  {verdict(fp / floor, 2.0)}")
+    print_verdicts(res, floor)
     print()
     return res
+
+
+TARGETS = (("additive", "fepg additive", 1.5), ("general", "fepg general", 2.0),
+           ("per-path C", "fepg general, per-path C", 2.0))  # fmt: skip
+
+
+def print_verdicts(res: dict[str, float], floor: float) -> None:
+    """The floor targets, with the default background draw and on one thread."""
+    for label, case, target in TARGETS:
+        value = res[case] / floor
+        line = f"  {label:<10} <= {target:g}x of the floor : {value:6.2f}x  "
+        line += verdict(value, target)
+        single = res.get(f"{label}, one thread")
+        if single is not None:
+            value = single / floor
+            line += f"; one thread (background_draw=False): {value:.2f}x  {verdict(value, target)}"
+        print(line)
+
+
+def others_table(k: int, n_steps: int, repeats: int) -> None:
+    """diffrax and torchsde, in a group of their own, against the floor and fepg additive.
+
+    Apart from fepg's cases because their thread pools keep spinning after a call (XLA's
+    Eigen pool, torch's OpenMP threads), which takes the core fepg's draw thread uses;
+    fepg additive is timed again here so that the ratios are from one group.
+    """
+    rng = np.random.default_rng(SEED)
+    cases: dict[str, Callable[[], object]] = {}
+    missing = []
+    for name, make in (("diffrax jit+vmap", make_diffrax), ("torchsde sdeint", make_torchsde)):
+        fn = make(k, n_steps)
+        if fn is None:
+            missing.append(name.split()[0])
+        else:
+            cases[name] = fn
+    print(f"== what a user would pick instead, K = {k}, N = {n_steps} (best of {repeats}, "
+          "interleaved, a group of their own) ==")  # fmt: skip
+    if missing:
+        print(f"not installed, not timed: {', '.join(missing)} (pip install -e .[benchmarks])")
+    if not cases:
+        print()
+        return
+    cases["fepg additive"] = lambda: run_fepg("additive", k, n_steps)
+    cases["additive, one thread"] = lambda: run_fepg("additive", k, n_steps, background_draw=False)
+    cases["floor: standard_normal"] = lambda: rng.standard_normal((k, n_steps, 3))
+    res = best_of_interleaved(cases, repeats)
+    floor, fa = res["floor: standard_normal"], res["fepg additive"]
+    print(f"{'':<26}{'seconds':>10}{'this/floor':>12}{'this/fepg add':>15}")
+    for name, sec in res.items():
+        print(f"{name:<26}{sec:>10.4f}{sec / floor:>11.2f}x{sec / fa:>14.2f}x")
+    print("(fepg's figures in this group are slowed by the others' spinning threads)")
+    print()
 
 
 def large_batch(k: int, n_steps: int, repeats: int) -> None:
     """fepg against the floor at many paths (several 1024-path seed blocks in one chunk)."""
     rng = np.random.default_rng(SEED)
+    one = {"background_draw": False}
     res = best_of_interleaved(
         {
             "fepg additive": lambda: run_fepg("additive", k, n_steps),
             "fepg general": lambda: run_fepg("general", k, n_steps),
             "fepg general, per-path C": lambda: run_fepg("per-path", k, n_steps),
+            "additive, one thread": lambda: run_fepg("additive", k, n_steps, **one),
+            "general, one thread": lambda: run_fepg("general", k, n_steps, **one),
+            "per-path C, one thread": lambda: run_fepg("per-path", k, n_steps, **one),
             "floor: standard_normal": lambda: rng.standard_normal((k, n_steps, 3)),
         },
         repeats,
@@ -340,11 +392,7 @@ def large_batch(k: int, n_steps: int, repeats: int) -> None:
     print(f"{'':<26}{'seconds':>10}{'this/floor':>12}")
     for name, sec in res.items():
         print(f"{name:<26}{sec:>10.4f}{sec / floor:>11.2f}x")
-    fa, fg = res["fepg additive"] / floor, res["fepg general"] / floor
-    fp = res["fepg general, per-path C"] / floor
-    print(f"  additive <= 1.5x of the floor    : {fa:6.2f}x  {verdict(fa, 1.5)}")
-    print(f"  general  <= 2x of the floor      : {fg:6.2f}x  {verdict(fg, 2.0)}")
-    print(f"  per-path C <= 2x of the floor    : {fp:6.2f}x  {verdict(fp, 2.0)}")
+    print_verdicts(res, floor)
     print()
 
 
@@ -487,7 +535,7 @@ def main(argv=None) -> None:
 
     machine_report()
     check_agreement(n)
-    timing_table(k, n, n_subset, repeats, others=not args.no_others)
+    timing_table(k, n, n_subset, repeats)
     if not args.no_large:
         large_batch(k_large, n, max(3, repeats // 2))
     memory_per_path(k, n)
@@ -495,6 +543,8 @@ def main(argv=None) -> None:
         scaling(ks, ns, k, n, max(2, repeats // 2))
     if args.profile:
         profile_fepg(k, n)
+    if not args.no_others:  # last: their thread pools spin after each call
+        others_table(k, n, repeats)
     print(f"load average at the end: {os.getloadavg()}")
 
 

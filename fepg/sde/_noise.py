@@ -100,16 +100,45 @@ def brownian_increments(
     ndarray, shape (N, P, m)
         ``out``.
     """
-    n_steps = out.shape[0]
-    uniform = np.ptp(dt) <= 1e-12 * dt[0]
-    scale = np.full(n_steps, np.sqrt(dt[0])) if uniform else np.sqrt(dt)
-    per_step = out[0].size if n_steps else 0
-    span = max(1, _DRAW_ELEMENTS // max(1, per_step)) if out.flags.c_contiguous else 1
-    for lo in range(0, n_steps, span):
-        piece = out[lo : lo + span]  # C-contiguous: whole steps of a contiguous buffer, or one
-        rng.standard_normal(out=piece)
-        piece *= scale[lo : lo + span, None, None]
+    fill_increments(rng, increment_scale(dt), out, 0, out.shape[0])
     return out
+
+
+def increment_scale(dt: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The standard deviation of each step's increments, shape (N,).
+
+    ``sqrt(dt[0])`` for every step on a uniform grid (steps equal to 1e-12 relative),
+    so that rounding in ``np.diff`` of a ``linspace`` does not change the numbers;
+    ``sqrt(dt)`` otherwise.
+    """
+    if not dt.size:
+        return np.sqrt(dt)
+    uniform = np.ptp(dt) <= 1e-12 * dt[0]
+    return np.full(dt.size, np.sqrt(dt[0])) if uniform else np.sqrt(dt)
+
+
+def fill_increments(
+    rng: np.random.Generator,
+    scale: NDArray[np.float64],
+    out: NDArray[np.float64],
+    lo: int,
+    hi: int,
+) -> None:
+    """Draw steps ``lo .. hi-1`` of ``out`` (N, P, m), continuing ``rng``'s stream.
+
+    Filling steps 0..a-1, then a..b-1, ... gives the numbers of one fill of 0..N-1:
+    the stream is consumed in the C order of ``out`` whatever the pieces, and each
+    number is scaled by itself. With a C-contiguous ``out`` several steps are drawn
+    per call (:data:`_DRAW_ELEMENTS` normals), otherwise one step per call (each
+    ``out[k]`` must be C-contiguous).
+    """
+    per_step = out[0].size if out.shape[0] else 0
+    span = max(1, _DRAW_ELEMENTS // max(1, per_step)) if out.flags.c_contiguous else 1
+    for a in range(lo, hi, span):
+        b = min(a + span, hi)
+        piece = out[a:b]  # C-contiguous: whole steps of a contiguous buffer, or one step
+        rng.standard_normal(out=piece)
+        piece *= scale[a:b, None, None]
 
 
 _DRAW_ELEMENTS = 1 << 16

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import checks
+from ._background import BackgroundDraw, Setting, background_setting, draws_in_background
 from ._model import Dimensions, JumpDiffusion
 from ._noise import BLOCK_PATHS, Noise, SeedLike, concatenate, draw_noise, root_seed
 from ._paths import Paths
@@ -122,6 +123,7 @@ def simulate(
     on_nonfinite: Literal["raise", "flag"] = "raise",
     executor: Executor | None = None,
     progress: bool | None = None,
+    background_draw: bool | None = None,
 ) -> Paths:
     """Simulate K paths of a jump diffusion together, recording all noise.
 
@@ -170,6 +172,15 @@ def simulate(
     progress : bool, optional
         Show a progress bar (tqdm, on standard error) over the chunks when there are
         several; by default only when standard error is a terminal.
+    background_draw : bool, optional
+        Draw the Brownian increments on a second thread while the paths are integrated
+        (numpy's generators release the GIL, so the two overlap on two cores); the
+        numbers are the same either way. It applies to chunks without jumps or
+        iterated integrals whose paths are whole blocks of
+        :data:`~fepg.sde.BLOCK_PATHS` (true for the default ``chunk_size``); others
+        draw first. By default on when this process may use two cores or more, no
+        ``executor`` is given (its workers already use the cores) and a chunk draws at
+        least 2^17 numbers; False never starts a thread.
 
     Returns
     -------
@@ -233,6 +244,7 @@ def simulate(
 
     executor = check_executor(executor)
     show = progress_flag(progress)
+    background = background_setting(background_draw, executor)
     if executor is not None and chunk_size_given is None:
         n_blocks = -(-k_total // BLOCK_PATHS)
         chunk_size = BLOCK_PATHS * max(1, min(_TASK_BLOCKS, n_blocks // 8))
@@ -261,6 +273,7 @@ def simulate(
         record_noise,
         root_seed(seed) if noise is None else None,
         k_total,
+        background,
     )
     bounds = [(a, min(a + chunk_size, k_total)) for a in range(0, k_total, chunk_size)]
     chunks = []
@@ -312,6 +325,7 @@ class _Job:
     record_noise: bool
     root: np.random.SeedSequence | None
     k_total: int
+    background: Setting
 
 
 def _simulate_chunk(job: _Job, start: int, stop: int, x0, noise: Noise | None):
@@ -320,7 +334,20 @@ def _simulate_chunk(job: _Job, start: int, stop: int, x0, noise: Noise | None):
     The same function runs here and on an executor's workers, so the numbers agree.
     """
     model, scheme_cls = job.model, SCHEMES[job.method]
-    if noise is None:
+    background = None
+    if noise is None and draws_in_background(
+        job.background,
+        start,
+        stop,
+        job.k_total,
+        job.dims.m,
+        job.grid.size - 1,
+        has_jumps=model.jumps is not None,
+        needs_iterated=scheme_cls.needs_iterated_integrals,
+    ):
+        background = BackgroundDraw(job.root, job.grid, start, stop, job.dims.m)
+        noise = background.noise
+    elif noise is None:
         jumps = model.jumps
         noise = draw_noise(
             job.root,
@@ -334,19 +361,24 @@ def _simulate_chunk(job: _Job, start: int, stop: int, x0, noise: Noise | None):
             scheme_cls.needs_iterated_integrals,
         )
     x = np.repeat(x0[None, :], stop - start, axis=0) if x0.ndim == 1 else x0.copy()
-    xs, us, totals, bad = _integrate_chunk(
-        model,
-        scheme_cls(),
-        job.grid,
-        x,
-        noise,
-        job.dims,
-        job.policy,
-        job.save_idx,
-        job.accumulate,
-        job.on_nonfinite,
-        start,
-    )
+    try:
+        xs, us, totals, bad = _integrate_chunk(
+            model,
+            scheme_cls(),
+            job.grid,
+            x,
+            noise,
+            job.dims,
+            job.policy,
+            job.save_idx,
+            job.accumulate,
+            job.on_nonfinite,
+            start,
+            background,
+        )
+    finally:
+        if background is not None:
+            background.close()  # at once after a full run; stops a run that failed early
     return xs, us, noise if job.record_noise else None, totals, bad
 
 
@@ -389,6 +421,7 @@ def _integrate_chunk(
     accumulate,
     on_nonfinite,
     offset,
+    background=None,
 ):
     n_steps = grid.size - 1
     k = x.shape[0]
@@ -400,7 +433,12 @@ def _integrate_chunk(
     us = np.empty((n_steps, k, dims.p)) if (policy is not None and save_all) else None
     if slot_of[0] >= 0:
         xs[0] = x
-    inputs = StepInputs.build(model, noise)
+    if background is None:
+        inputs, ready = StepInputs.build(model, noise), n_steps
+    else:
+        inputs, ready = StepInputs.build(model, noise, background.wait), 0
+        if not np.may_share_memory(inputs.dw, background.dw):  # never read a copy
+            raise RuntimeError("the background draw's buffer was copied")
     totals = {}
     bad_step = np.full(k, -1) if on_nonfinite == "flag" else None
     u = None
@@ -420,7 +458,10 @@ def _integrate_chunk(
         dest = list(xs[1:])  # each step writes its stored state in place
     else:
         dest = [xs[slot] if slot >= 0 else None for slot in slot_of[1:].tolist()]
+    wait = inputs.wait
     for j in range(n_steps):
+        if j >= ready:  # with a background draw: its steps up to j at least
+            ready = wait(j + 1)
         tj = times[j]
         if policy is not None:
             u = policy(tj, x)

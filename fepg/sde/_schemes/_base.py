@@ -59,6 +59,10 @@ class StepInputs:
         Per-chunk work a scheme computes once and shares between :meth:`Scheme.step`
         and its stepper (e.g. Euler's ``C dW`` for a window of steps), so that both
         read the same numbers.
+    wait : callable or None
+        ``wait(k)`` blocks until ``dw[:k]`` is drawn and returns how many steps are
+        (``fepg.sde._background``); None when all the noise is there. Code that reads
+        increments of steps after the current one (a window) must call it first.
     """
 
     model: JumpDiffusion
@@ -68,9 +72,12 @@ class StepInputs:
     iterated: NDArray[np.float64] | None
     event_rows: list[NDArray[np.int64]] | None
     cache: dict = field(default_factory=dict, repr=False)
+    wait: Callable[[int], int] | None = None
 
     @classmethod
-    def build(cls, model: JumpDiffusion, noise: Noise) -> StepInputs:
+    def build(
+        cls, model: JumpDiffusion, noise: Noise, wait: Callable[[int], int] | None = None
+    ) -> StepInputs:
         rows = None
         ev = noise.events
         if ev is not None and len(ev):
@@ -88,6 +95,7 @@ class StepInputs:
             dn=time_major(noise.dN),
             iterated=time_major(noise.I),
             event_rows=rows,
+            wait=wait,
         )
 
     def events_in_step(self, k: int) -> NDArray[np.int64] | None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -80,9 +82,16 @@ class ConstantNoise:
         The chunk's increments, C-contiguous (``StepInputs.dw``).
     c_t : ndarray, shape (m, n)
         ``C.T``, C-contiguous.
+    wait : callable, optional
+        ``wait(k)`` blocks until ``dw[:k]`` is drawn (``StepInputs.wait``).
     """
 
-    def __init__(self, dw: NDArray[np.float64], c_t: NDArray[np.float64]) -> None:
+    def __init__(
+        self,
+        dw: NDArray[np.float64],
+        c_t: NDArray[np.float64],
+        wait: Callable[[int], int] | None = None,
+    ) -> None:
         n_steps, k_paths, m = dw.shape
         n = c_t.shape[1]
         rows = min(_WINDOW_ELEMENTS // max(1, n), _WINDOW_FLOPS // max(1, n * m))
@@ -93,12 +102,15 @@ class ConstantNoise:
         self.window = self._rows.reshape(self.span, k_paths, n)
         """``window[k - lo]`` is ``C dW`` of step k, for ``lo <= k < hi``."""
         self.lo = self.hi = 0
+        self._wait = wait
 
     def load(self, k: int) -> None:
         """Compute the window that holds step ``k``."""
         lo = k - k % self.span
         hi = min(lo + self.span, self.n_steps)
         kp = self.k_paths
+        if self._wait is not None:
+            self._wait(hi)
         np.matmul(self._dw_rows[lo * kp : hi * kp], self.c_t, out=self._rows[: (hi - lo) * kp])
         self.lo, self.hi = lo, hi
 
@@ -118,7 +130,7 @@ def constant_noise(inputs: StepInputs) -> ConstantNoise | None:
     windows = inputs.cache.get(ConstantNoise)
     if windows is None:
         windows = inputs.cache[ConstantNoise] = ConstantNoise(
-            inputs.dw, model._constant_diffusion_t
+            inputs.dw, model._constant_diffusion_t, inputs.wait
         )
     return windows
 
