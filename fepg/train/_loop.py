@@ -28,8 +28,9 @@ from fepg.gradients import GradientEstimate
 from fepg.sde import SeedLike, root_seed
 from fepg.sde.checks import count, flag, nonnegative, positive
 from fepg.sde.executors import check_executor, progress_flag
-from fepg.sde.files import FileFormatError, npz_path, read_npz, write_npz
+from fepg.sde.files import FileFormatError
 
+from ._checkpoint import checkpoint_file, history_columns, read_checkpoint, write_checkpoint
 from ._protocols import RolloutTask, StepRule
 from ._result import LearningResult
 
@@ -387,16 +388,8 @@ def train(
     options = {} if executor is None else {"executor": executor}
     if callback is not None and not callable(callback):
         raise TypeError(f"callback must be callable (update, theta, record), got {callback!r}")
-    if checkpoint is not None and not npz_path(checkpoint).parent.is_dir():
-        raise FileNotFoundError(
-            f"checkpoint {npz_path(checkpoint)}: the folder {npz_path(checkpoint).parent} "
-            "does not exist"
-        )
-    if checkpoint is not None and seed is None:
-        raise ValueError(
-            "a checkpointed run needs a fixed seed (an int or SeedSequence): seed=None draws "
-            "new entropy on every call, so the checkpoint could never be resumed"
-        )
+    if checkpoint is not None:
+        checkpoint = checkpoint_file(checkpoint, seed)
     theta = task.check_theta(theta0, "theta0")
     root = root_seed(seed)
     config = json.dumps(
@@ -408,7 +401,7 @@ def train(
     thetas = [theta.copy()]
     state = step.init()
     start_update, used, elapsed = 0, 0, 0.0
-    if checkpoint is not None and npz_path(checkpoint).exists():
+    if checkpoint is not None and checkpoint.exists():
         thetas, history, state, start_update, used, elapsed = _load(checkpoint, config)
         theta = np.array(thetas[-1])
     steps_per_rollout = task.n_steps
@@ -514,62 +507,27 @@ def _step(step, state, theta, gradient, cost_at_theta, evaluate):
     return new, *out[1:]
 
 
-def _config_difference(saved: str, config: str) -> str:
-    """The settings in which two configurations differ, in one line."""
-    try:
-        old, new = json.loads(saved), json.loads(config)
-    except (TypeError, ValueError):
-        return "its configuration cannot be read"
-
-    def flat(d, prefix=""):
-        out = {}
-        for k, v in d.items() if isinstance(d, dict) else ():
-            key = f"{prefix}{k}"
-            out.update(flat(v, key + ".") if isinstance(v, dict) else {key: v})
-        return out
-
-    a, b = flat(old), flat(new)
-    keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
-    return "; ".join(f"{k}: {a.get(k)!r} there, {b.get(k)!r} here" for k in keys[:6])
-
-
 def _save(path, config, thetas, history, state, update, used, elapsed) -> None:
     meta = {"config": config, "state": state, "update": update, "used": used,
             "elapsed": elapsed}  # fmt: skip
     arrays = {f"history/{k}": np.array(v, dtype=float) for k, v in history.items()}
-    write_npz(path, {"thetas": np.array(thetas), "meta": np.array(json.dumps(meta)), **arrays},
-              kind="checkpoint")  # fmt: skip
+    write_checkpoint(path, meta, {"thetas": np.array(thetas), **arrays})
 
 
 def _load(path, config):
-    path = npz_path(path)
-    data = read_npz(path, kind="checkpoint")
+    data, meta = read_checkpoint(path, config, "another task, estimator, step rule, seed or theta0")
     try:
-        meta = json.loads(str(data["meta"]))
         thetas = np.asarray(data["thetas"], dtype=float)
-        for k in _HISTORY_FIELDS:
-            if data[f"history/{k}"].dtype.kind not in "fiu":
-                raise TypeError(f"history/{k} has dtype {data[f'history/{k}'].dtype}")
-        history = {k: data[f"history/{k}"].tolist() for k in _HISTORY_FIELDS}
-        state, update, used, elapsed = (
-            meta["state"], int(meta["update"]), int(meta["used"]), float(meta["elapsed"])
-        )  # fmt: skip
-        saved_config = meta["config"]
+        update = int(meta["update"])
+        columns = history_columns(data, list(_HISTORY_FIELDS), update)
+        history = {k: v.tolist() for k, v in columns.items()}
+        state, used, elapsed = meta["state"], int(meta["used"]), float(meta["elapsed"])
         if not isinstance(state, dict):
             raise TypeError(f"the step rule's state is a {type(state).__name__}, not a dict")
     except (KeyError, ValueError, TypeError) as exc:
         raise FileFormatError(f"checkpoint {path} is damaged: {exc!r}") from None
-    if saved_config != config:
-        raise ValueError(
-            f"checkpoint {path} was written by another configuration (another task, "
-            f"estimator, step rule, seed or theta0): {_config_difference(saved_config, config)}"
-        )
     n_params = len(json.loads(config)["theta0"])
-    if (
-        thetas.shape != (update + 1, n_params)
-        or not np.all(np.isfinite(thetas))
-        or any(len(v) != update for v in history.values())
-    ):
+    if thetas.shape != (update + 1, n_params) or not np.all(np.isfinite(thetas)):
         raise FileFormatError(
             f"checkpoint {path} is damaged: {update} updates need finite thetas of shape "
             f"({update + 1}, {n_params}) and {update} history entries, got thetas {thetas.shape}"

@@ -31,11 +31,11 @@ from numpy.typing import ArrayLike, NDArray
 from fepg.sde import SeedLike, root_seed
 from fepg.sde.checks import count, flag
 from fepg.sde.executors import progress_flag
-from fepg.sde.files import FileFormatError, npz_path, read_npz, write_npz
+from fepg.sde.files import FileFormatError, npz_path
 
 from ._ask_tell import AskTell
+from ._checkpoint import checkpoint_file, read_checkpoint, seed_key, write_checkpoint
 from ._gradient_descent import Rollouts
-from ._loop import _config_difference
 from ._result import History, LearningResult
 
 __all__ = ["CostTask", "optimize"]
@@ -251,26 +251,17 @@ def _total_costs(answer: Any) -> NDArray[np.float64]:
 
 def _checkpoint_config(method: Any, task: Any, seed: SeedLike, monitor: bool, path: Any) -> str:
     """The configuration a checkpoint is written for (JSON), the checks of a checkpointed run."""
-    if not npz_path(path).parent.is_dir():
-        raise FileNotFoundError(
-            f"checkpoint {npz_path(path)}: the folder {npz_path(path).parent} does not exist"
-        )
-    if seed is None:
-        raise ValueError(
-            "a checkpointed run needs a fixed seed (an int or SeedSequence): seed=None draws "
-            "new entropy on every call, so the checkpoint could never be resumed"
-        )
+    checkpoint_file(path, seed)
     if not all(callable(getattr(method, name, None)) for name in ("state", "load_state")):
         raise TypeError(
             f"{type(method).__name__} cannot be checkpointed: it has no state() and "
             "load_state(state)"
         )
-    root = root_seed(seed)
     fingerprint = getattr(task, "fingerprint", None)
     start = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in method.state().items()}
     return json.dumps(
         {"method": repr(method), "start": start, "monitor": monitor,
-         "seed": [str(root.entropy), list(root.spawn_key)],
+         "seed": seed_key(seed),
          "task": fingerprint() if callable(fingerprint) else type(task).__name__},
         sort_keys=True,
     )  # fmt: skip
@@ -284,27 +275,17 @@ def _save(path, config, method, thetas, history, keys, used, noisy) -> None:
     records = history.arrays()
     meta = {"config": config, "method": values, "keys": list(keys or ()), "used": used,
             "noisy": noisy, "history": list(records)}  # fmt: skip
-    write_npz(path, {"thetas": np.array(thetas), "meta": np.array(json.dumps(meta)),
-                     **{f"history/{k}": v for k, v in records.items()}, **arrays},
-              kind="checkpoint")  # fmt: skip
+    columns = {f"history/{k}": v for k, v in records.items()}
+    write_checkpoint(path, meta, {"thetas": np.array(thetas), **columns, **arrays})
 
 
 def _load(path, config, method):
     """Thetas, per-update records, info keys, rollouts used, noisy requests and seconds of a
     checkpoint of this configuration, the method's state loaded."""
     path = npz_path(path)
-    data = read_npz(path, kind="checkpoint")
-    try:
-        meta = json.loads(str(data["meta"]))
-        saved_config = meta["config"]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise FileFormatError(f"checkpoint {path} is damaged: {exc!r}") from None
-    if saved_config != config:
-        raise ValueError(
-            f"checkpoint {path} was written by another configuration (another method, "
-            f"its settings or start, task, seed or monitor): "
-            f"{_config_difference(saved_config, config)}"
-        )
+    data, meta = read_checkpoint(
+        path, config, "another method, its settings or start, task, seed or monitor"
+    )
     try:
         thetas = np.asarray(data["thetas"], dtype=float)
         names = [str(k) for k in meta["history"]]
