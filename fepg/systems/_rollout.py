@@ -55,6 +55,7 @@ def closed_loop_rollout(
     common_noise: bool = False,
     system_noise: bool = True,
     on_step: Callable[[int, Trajectory], None] | None = None,
+    prefix: Trajectory | None = None,
 ) -> Trajectory:
     """Roll out ``u_k = policy(t_k, s_k) + σ ε_k`` and ``s_{k+1} = step(t_k, s_k, u_k, ξ_k)``.
 
@@ -84,6 +85,14 @@ def closed_loop_rollout(
     on_step : callable, optional
         ``on_step(k, trajectory)`` after step k, with the buffers filled up to
         ``states[..., k + 1]`` (an online learner updates its policy here).
+    prefix : Trajectory, optional
+        The first k steps of this rollout, already made (0 <= k <= N): ``states``
+        (k+1, n), ``controls`` (k, m) and ``xi`` (k, n_noise) (batched like ``s0``),
+        ``states[0]`` equal to ``s0``. They are copied into the result and the rollout
+        continues at step k (``t_k = t0 + k dt``; ``on_step`` from k on). Given the
+        generator (``seed``) in the state it had after step k−1, the continuation draws
+        and computes what the uninterrupted rollout does, bit for bit (how an online
+        learner resumes a checkpoint).
 
     Returns
     -------
@@ -121,9 +130,10 @@ def closed_loop_rollout(
     controls = np.empty((*batch, n_steps, m))
     xis = np.empty((*batch, n_steps, q))
     states[..., 0, :] = s
+    start = 0 if prefix is None else _copy_prefix(prefix, states, controls, xis)
     out = Trajectory(states, controls, xis)
     dt = system.dt
-    for k in range(n_steps):
+    for k in range(start, n_steps):
         t = t0 + k * dt
         if not system_noise:
             xi = np.zeros((*batch, q))
@@ -155,3 +165,29 @@ def closed_loop_rollout(
         if on_step is not None:
             on_step(k, out)
     return out
+
+
+def _copy_prefix(prefix: Any, states: NDArray, controls: NDArray, xis: NDArray) -> int:
+    """Copy a rollout's first k steps into its buffers (checked against them); k."""
+    try:
+        s, u, xi = (np.asarray(a, dtype=float) for a in (prefix.states, prefix.controls, prefix.xi))
+    except (AttributeError, TypeError, ValueError):
+        raise TypeError(
+            f"prefix must be a Trajectory (states, controls, xi), got {type(prefix).__name__}"
+        ) from None
+    batch, n_steps = states.shape[:-2], controls.shape[-2]
+    k = u.shape[-2] if u.ndim == len(batch) + 2 else -1
+    expected = ((*batch, k + 1, states.shape[-1]), (*batch, k, controls.shape[-1]),
+                (*batch, k, xis.shape[-1]))  # fmt: skip
+    if not 0 <= k <= n_steps or (s.shape, u.shape, xi.shape) != expected:
+        raise ValueError(
+            f"prefix must hold k <= {n_steps} steps: states (k+1, n), controls (k, m), xi "
+            f"(k, n_noise) batched like s0 {states.shape[:-2]}, got states {s.shape}, "
+            f"controls {u.shape}, xi {xi.shape}"
+        )
+    if not np.array_equal(s[..., 0, :], states[..., 0, :]):
+        raise ValueError("prefix.states[0] must equal s0 (the prefix is of another rollout)")
+    if not (np.all(np.isfinite(s)) and np.all(np.isfinite(u)) and np.all(np.isfinite(xi))):
+        raise ValueError("prefix contains NaN or inf")
+    states[..., : k + 1, :], controls[..., :k, :], xis[..., :k, :] = s, u, xi
+    return k

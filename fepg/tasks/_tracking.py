@@ -217,6 +217,36 @@ class TrackingTask:
             th[~self.mask] = 0.0
         return th
 
+    def fingerprint(self) -> dict:
+        """What identifies this task in a checkpoint (:func:`fepg.train.run_online`).
+
+        The feature map is identified by the factory's ``settings`` and by its value
+        φ(0, s0) at the start state.
+
+        Returns
+        -------
+        dict
+            JSON-able: the name, the settings, the system's repr, S, Q, R, H, θ₀, the lap,
+            the mask, the control cost's repr, s0 and φ(0, s0).
+        """
+        s0 = self.s0
+        return {
+            "kind": "TrackingTask",
+            "name": self.name,
+            "settings": {k: repr(v) for k, v in sorted(self.settings.items())},
+            "system": repr(self.system),
+            "sign": self.sign.tolist(),
+            "Q": self.Q.tolist(),
+            "R": self.R.tolist(),
+            "horizon": self.horizon,
+            "theta0": self.theta0.tolist(),
+            "lap_steps": self.lap_steps,
+            "mask": None if self.mask is None else self.mask.tolist(),
+            "control_cost": repr(self.control_cost),
+            "s0": s0.tolist(),
+            "phi0": np.asarray(self.features(0.0, s0), dtype=float).tolist(),
+        }
+
     # -- estimators of this task -----------------------------------------------------------
     def signed_derivative(self) -> SignedDerivative:
         """PGSD with the task's S, Q, R and H.

@@ -5,10 +5,12 @@
   :class:`~fepg.gradients.LikelihoodRatio`), then a step rule (:class:`FixedStep`,
   :class:`LineSearch`); resumable checkpoints.
 - PGSD and the true gradient on a :class:`fepg.tasks.TrackingTask`: :func:`run_online`
-  (receding horizon along one trajectory) and :func:`run_episodic`.
+  (receding horizon along one trajectory; resumable checkpoints, mid-trajectory) and
+  :func:`run_episodic`.
 - Parameter-space REINFORCE on a tracking task: :func:`reinforce_gradient`,
   :func:`run_reinforce` (with or without resets) and :func:`run_reinforce_online`.
-- The quadruped jump's H = 1 sign rule: :func:`jump_sign_update`, :func:`learn_jump`.
+- The quadruped jump's H = 1 sign rule: :func:`jump_sign_update`, :func:`learn_jump`
+  (resumable checkpoints).
 - Every method of the family on one ask/tell interface, run by :func:`optimize`: the
   parameter-space :class:`CEM`, :class:`PIBB`, :class:`EpisodicREPS`, :class:`CMAES`
   (needs ``cma``), :class:`ParameterGradient` (PGPE) and :class:`PoWER` (:class:`AskTell`:

@@ -15,6 +15,9 @@ Only the direct dependence of the control cost on u_t is differentiated (as for 
 
 from __future__ import annotations
 
+import json
+from os import PathLike
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -22,9 +25,18 @@ from fepg.gradients import ModelGradient, SignedDerivative
 from fepg.sde import SeedLike
 from fepg.sde.checks import count, nonnegative
 from fepg.sde.checks import seed as check_seed
+from fepg.sde.files import FileFormatError
 from fepg.systems import Trajectory, closed_loop_rollout, multi_step_jacobians
 from fepg.tasks import TrackingTask
 
+from ._checkpoint import (
+    checkpoint_file,
+    history_columns,
+    read_checkpoint,
+    restore_generator,
+    seed_key,
+    write_checkpoint,
+)
 from ._result import History, LearningResult
 
 __all__ = ["run_episodic", "run_online"]
@@ -118,6 +130,8 @@ def run_online(
     seed: SeedLike = None,
     exploration: float = 0.0,
     s0: ArrayLike | None = None,
+    checkpoint: str | PathLike | None = None,
+    checkpoint_every: int = 500,
 ) -> LearningResult:
     """Receding-horizon PGSD (or true-gradient PG) along one ongoing trajectory.
 
@@ -142,11 +156,25 @@ def run_online(
     n_steps : int
         N, the length of the trajectory.
     seed : int, Generator, SeedSequence or None
-        Noise of the system (ξ) and of the exploration.
+        Noise of the system (ξ) and of the exploration, drawn from one generator,
+        ``numpy.random.default_rng(seed)``. With ``checkpoint``: an int or SeedSequence.
     exploration : float
         Standard deviation of Gaussian noise added to the controls.
     s0 : array_like, shape (n,), optional
         Initial state; the reference's first state by default.
+    checkpoint : path, optional
+        ``.npz`` (appended when missing) written atomically every ``checkpoint_every``
+        steps and after the last, and resumed from if it exists: the trajectory so far
+        (states (k+1, n), controls (k, m), ξ (k, n_noise)), φ (k, d), θ before each step
+        and the current θ (k+1, d, m), the history and the generator's state (JSON, no
+        pickle). A resumed run gives the uninterrupted run's thetas, costs, states,
+        controls and history bit for bit (but the wall times), also when resumed with a
+        larger ``n_steps`` (N is the budget, not part of the configuration). A checkpoint
+        of another configuration (task, estimator, step_size, seed, exploration, s0,
+        θ₀) is refused with the settings that differ named, one of more than N steps
+        too.
+    checkpoint_every : int
+        >= 1, steps between checkpoints (each one writes the whole run so far).
 
     Returns
     -------
@@ -163,28 +191,43 @@ def run_online(
     """
     theta, step_size = _check(estimator, task, theta0, step_size)
     n_steps = count(n_steps, "n_steps")
+    exploration = nonnegative(exploration, "exploration")
+    every = count(checkpoint_every, "checkpoint_every")
+    file = None if checkpoint is None else checkpoint_file(checkpoint, seed, generator=False)
     h, dt = estimator.horizon, task.dt
+    start = task.start_state(s0)
+    rng = np.random.default_rng(check_seed(seed))
     refs = task.targets(n_steps)
     policy = _RecordingPolicy(task.features, theta, n_steps)
-    history = History("rollouts", "steps", "step", "grad_norm", "step_size")
+    history = History(*_ONLINE_FIELDS)
+    config, prefix = None, None
+    if file is not None:
+        config = json.dumps(
+            {"loop": "run_online", "estimator": repr(estimator), "task": task.fingerprint(),
+             "theta0": theta.tolist(), "step_size": step_size, "seed": seed_key(seed),
+             "exploration": exploration, "s0": start.tolist()}, sort_keys=True
+        )  # fmt: skip
+        if file.exists():
+            prefix = _load_online(file, config, n_steps, h, policy, history, rng, task)
 
     def learn(k: int, traj: Trajectory) -> None:
-        if k + 1 < h:
-            return
-        w, wu = slice(k + 1 - h, k + 2), slice(k + 1 - h, k + 1)
-        window = (traj.states[w], traj.controls[wu], refs[w], policy.phis[wu], traj.xi[wu])
-        prev = traj.controls[k - h] if k >= h else None
-        grad = _window_gradient(task, estimator, policy.theta, window, (k + 1 - h) * dt, prev)
-        policy.theta = policy.theta - step_size * grad.reshape(theta.shape)
-        history.append(
-            rollouts=1, steps=k + 1, step=k, grad_norm=float(np.linalg.norm(grad)),
-            step_size=step_size,
-        )  # fmt: skip
+        if k + 1 >= h:
+            w, wu = slice(k + 1 - h, k + 2), slice(k + 1 - h, k + 1)
+            window = (traj.states[w], traj.controls[wu], refs[w], policy.phis[wu], traj.xi[wu])
+            prev = traj.controls[k - h] if k >= h else None
+            grad = _window_gradient(task, estimator, policy.theta, window, (k + 1 - h) * dt, prev)
+            policy.theta = policy.theta - step_size * grad.reshape(theta.shape)
+            history.append(
+                rollouts=1, steps=k + 1, step=k, grad_norm=float(np.linalg.norm(grad)),
+                step_size=step_size,
+            )  # fmt: skip
+        if file is not None and ((k + 1) % every == 0 or k + 1 == n_steps):
+            _save_online(file, config, k + 1, traj, policy, history, rng)
 
     try:
         traj = closed_loop_rollout(
-            task.system, policy, task.start_state(s0), n_steps, seed=seed,
-            exploration=exploration, on_step=learn,
+            task.system, policy, start, n_steps, seed=rng, exploration=exploration,
+            on_step=learn, prefix=prefix,
         )  # fmt: skip
     except FloatingPointError as exc:
         raise FloatingPointError(f"{exc}; lower step_size") from None
@@ -197,6 +240,58 @@ def run_online(
         states=traj.states,
         controls=traj.controls,
     )
+
+
+_ONLINE_FIELDS = ("rollouts", "steps", "step", "grad_norm", "step_size")
+
+
+def _save_online(file, config, k, traj, policy, history, rng) -> None:
+    """The checkpoint after step k − 1: the first k steps, θ, the history, the generator."""
+    records = history.arrays()
+    meta = {"config": config, "steps": k, "rng": rng.bit_generator.state,
+            "history": list(records)}  # fmt: skip
+    arrays = {
+        "states": traj.states[: k + 1], "controls": traj.controls[:k], "xi": traj.xi[:k],
+        "phis": policy.phis[:k], "thetas": np.concatenate([policy.thetas[:k], [policy.theta]]),
+        **{f"history/{name}": v for name, v in records.items()},
+    }  # fmt: skip
+    write_checkpoint(file, meta, arrays)
+
+
+def _load_online(file, config, n_steps, h, policy, history, rng, task) -> Trajectory:
+    """Restore a checkpoint of this configuration into the policy, the history and the
+    generator; the trajectory so far (the rollout's ``prefix``)."""
+    data, meta = read_checkpoint(
+        file, config, "another task, estimator, step_size, seed, exploration, s0 or theta0"
+    )
+    try:
+        k = int(meta["steps"])
+        d, m = policy.thetas.shape[1:]
+        n, q = task.system.n_states, task.system.n_noise
+        shapes = {"states": (k + 1, n), "controls": (k, m), "xi": (k, q), "phis": (k, d),
+                  "thetas": (k + 1, d, m)}  # fmt: skip
+        arrays = {}
+        for name, shape in shapes.items():
+            a = np.asarray(data[name], dtype=float)
+            if a.shape != shape or not np.all(np.isfinite(a)):
+                raise ValueError(f"{name} must hold finite numbers of shape {shape}, got {a.shape}")
+            arrays[name] = a
+        columns = history_columns(data, meta["history"], max(0, k + 1 - h))
+        if "seconds" not in columns:
+            raise KeyError("history/seconds")
+        restore_generator(rng, meta["rng"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise FileFormatError(f"checkpoint {file} is damaged: {exc!r}") from None
+    if k > n_steps:
+        raise ValueError(
+            f"checkpoint {file} holds {k} steps, more than n_steps = {n_steps}: resume it with "
+            f"n_steps >= {k}"
+        )
+    policy.k = k
+    policy.phis[:k], policy.thetas[:k] = arrays["phis"], arrays["thetas"][:k]
+    policy.theta = arrays["thetas"][k]
+    history.restore(columns)
+    return Trajectory(arrays["states"], arrays["controls"], arrays["xi"])
 
 
 def run_episodic(

@@ -81,6 +81,14 @@ class History:
         for name, value in record.items():
             self._lists.setdefault(name, []).append(value)
 
+    def restore(self, columns: dict[str, NDArray[np.float64]]) -> None:
+        """Append a checkpoint's records (each column (U,), ``seconds`` among them) and
+        continue the clock from the last record's wall time."""
+        n = len(columns["seconds"])
+        for i in range(n):
+            self.append(**{name: float(values[i]) for name, values in columns.items()})
+        self._start = time.perf_counter() - (float(columns["seconds"][-1]) if n else 0.0)
+
     def arrays(self) -> dict[str, NDArray[np.float64]]:
         """The records as arrays, one entry per update."""
         return {name: np.array(values, dtype=float) for name, values in self._lists.items()}
