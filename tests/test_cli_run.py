@@ -156,3 +156,28 @@ def test_compare_makes_its_default_folder(tmp_path):
                cwd=tmp_path)  # fmt: skip
     assert run.returncode == 0, run.stderr
     assert (tmp_path / "fepg-compare" / "table.md").is_file()
+
+
+@pytest.mark.parametrize(
+    ("task", "budget", "first", "then"),
+    [("arm", "--steps", "150", "300"), ("jump", "--rollouts", "20", "50")],
+    ids=["arm-pgsd-online", "jump-sign-rule"],
+)
+def test_resume_continues_an_online_run_and_the_jump(task, budget, first, then, tmp_path):
+    # run_online (the arm's default) and learn_jump checkpoint too: resumed to a larger
+    # budget, the run is the uninterrupted one to that budget, JSON and θ alike
+    out, whole = tmp_path / "out", tmp_path / "whole"
+    assert fepg("run", task, budget, first, "--out", str(out), cwd=tmp_path).returncode == 0
+    assert (out / "checkpoint.npz").exists()
+    n = json.loads((out / "history.json").read_text())["updates"]
+    resumed = fepg("run", task, budget, then, "--out", str(out), "--resume", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resumed" in resumed.stdout and "checkpoint.npz" in resumed.stdout
+    assert fepg("run", task, budget, then, "--out", str(whole), cwd=tmp_path).returncode == 0
+    second = json.loads((out / "history.json").read_text())
+    assert second["updates"] > n and second["used"] == int(then)
+    assert (out / "history.json").read_text() == (whole / "history.json").read_text()
+    np.testing.assert_array_equal(
+        read_npz(out / "theta.npz", kind="theta")["theta"],
+        read_npz(whole / "theta.npz", kind="theta")["theta"],
+    )

@@ -4,7 +4,8 @@
 - ``fepg run TASK [--method M] [--seed S] [--rollouts B | --steps N] [--out DIR]
   [--workers W | --scheduler ADDRESS] [--resume]``: trains, writes ``curve.png``,
   ``trajectories.png``, ``history.json``, ``history.csv`` and ``theta.npz`` to DIR and
-  prints a summary.
+  prints a summary; ``--resume`` continues the run's ``checkpoint.npz`` in DIR to the
+  budget given, as if uninterrupted (every method but cmaes).
 - ``fepg compare TASK --methods A,B --seeds N``: the family harness (:mod:`fepg.harness`)
   with its tuned settings; writes ``table.md``, ``table.csv`` and ``curves.png``.
 - ``fepg demo``: the tour (a jump diffusion against its closed form, the two primitive tasks).
@@ -85,7 +86,9 @@ def _parser() -> Parser:
         )
         if name == "run":
             p.add_argument(
-                "--resume", action="store_true", help="continue from the checkpoint in DIR"
+                "--resume",
+                action="store_true",
+                help="continue the checkpoint in DIR to this budget (every method but cmaes)",
             )
         p.add_argument("--debug", **_DEBUG)
     add_demo(sub)

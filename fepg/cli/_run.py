@@ -5,8 +5,11 @@ for every one: ``curve.png``, ``trajectories.png`` (θ₀ against the learned θ
 ``history.json`` (the configuration and every per-update record but wall times, so the same
 seed gives the same file), ``history.csv`` and ``theta.npz`` (``theta0`` and ``theta``,
 through :func:`fepg.sde.files.write_npz`, no pickle). ``--resume`` continues the
-checkpoint ``checkpoint.npz`` that :func:`fepg.train.train` or :func:`fepg.train.optimize`
-writes after every update (every method but cmaes, pgsd, true-gradient and sign-rule).
+checkpoint ``checkpoint.npz`` in DIR, to the budget given (which may be larger than the
+first run's): :func:`fepg.train.train` and :func:`fepg.train.optimize` write it after every
+update, :func:`fepg.train.run_online` (pgsd, true-gradient) every 500 steps and
+:func:`fepg.train.learn_jump` (sign-rule) every 100 trials, each after its last too; the
+resumed run's ``history.json`` is the uninterrupted run's. Every method but cmaes resumes.
 """
 
 from __future__ import annotations
@@ -120,18 +123,19 @@ class _Reporting:
 
 
 class _CountingFeatures:
-    """A feature map that moves the bar every 50 steps of one trajectory (same φ)."""
+    """A feature map that moves the bar every 50 steps of one trajectory (same φ); the
+    step is read from the time, so a resumed run's bar starts where the checkpoint ends."""
 
-    def __init__(self, features: Any, Q: np.ndarray, bar: _Bar) -> None:
-        self._features, self._Q, self._bar, self._k = features, Q, bar, 0
+    def __init__(self, features: Any, Q: np.ndarray, dt: float, bar: _Bar) -> None:
+        self._features, self._Q, self._dt, self._bar = features, Q, dt, bar
 
     def __call__(self, t, s):
         s_arr = np.asarray(s)
         if s_arr.ndim == 1:
-            self._k += 1
-            if self._k % 50 == 0:
+            k = round(float(t) / self._dt) + 1
+            if k % 50 == 0:
                 e = s_arr - np.asarray(self._features.targets(float(t)))
-                self._bar.to(self._k, float(e @ self._Q @ e))
+                self._bar.to(k, float(e @ self._Q @ e))
         return self._features(t, s)
 
     def __getattr__(self, name):
@@ -278,14 +282,13 @@ def _tracking_draw(task, thetas, n_steps, seed):
     return draw
 
 
-def _run_online(task_name, slug, recipe, n_steps, seed, bar):
+def _run_online(task_name, slug, recipe, n_steps, seed, out, resume, bar):
     from fepg.tasks import arm_tracking, car_tracking
     from fepg.train import run_online
 
     task = arm_tracking("pd") if task_name == "arm" else car_tracking()
     estimator = task.signed_derivative() if slug == "pgsd" else task.model_gradient()
-    counted = replace(task, features=_CountingFeatures(task.features, task.Q, bar))
-    counted.features._k = 0
+    counted = replace(task, features=_CountingFeatures(task.features, task.Q, task.dt, bar))
     result = run_online(
         estimator,
         counted,
@@ -293,8 +296,9 @@ def _run_online(task_name, slug, recipe, n_steps, seed, bar):
         step_size=recipe.settings["step"],
         n_steps=n_steps,
         seed=seed,
+        checkpoint=_fresh_checkpoint(out, resume),
     )
-    history = dict(result.history)
+    history = {k: v for k, v in result.history.items() if k != "seconds"}
     history["cost"] = result.costs[history["step"].astype(int)]
     history["tracking"] = result.tracking[history["step"].astype(int)]
     lap = min(task.lap_steps, n_steps)
@@ -317,14 +321,21 @@ def _run_online(task_name, slug, recipe, n_steps, seed, bar):
     )
 
 
-def _run_jump(recipe, n_trials, seed, bar):
+def _run_jump(recipe, n_trials, seed, out, resume, bar):
     from fepg.tasks import jump_task
     from fepg.train import learn_jump
 
+    # the training states of n trials are the first n of any larger budget's (one stream)
     task = jump_task(n_train=n_trials, n_test=2000, seed=seed)
-    result = learn_jump(task, task.theta0, step_size=recipe.settings["step"], seed=seed + 100)
+    result = learn_jump(
+        task,
+        task.theta0,
+        step_size=recipe.settings["step"],
+        seed=seed + 100,
+        checkpoint=_fresh_checkpoint(out, resume),
+    )
     bar.to(n_trials, float(result.costs.mean()))
-    history = dict(result.history)
+    history = {k: v for k, v in result.history.items() if k != "seconds"}
     history["failure"] = result.costs
     history["control"] = result.controls
     every = max(1, n_trials // 20)
@@ -462,9 +473,11 @@ def execute(args: argparse.Namespace, executor: Any = None) -> tuple[Recipe, Out
         elif recipe.loop == "optimize":
             outcome = _run_family(args.task, recipe, budget, args.seed, args.out, args.resume, bar)
         elif recipe.loop == "online":
-            outcome = _run_online(args.task, args.method, recipe, budget, args.seed, bar)
+            outcome = _run_online(
+                args.task, args.method, recipe, budget, args.seed, args.out, args.resume, bar
+            )
         else:
-            outcome = _run_jump(recipe, budget, args.seed, bar)
+            outcome = _run_jump(recipe, budget, args.seed, args.out, args.resume, bar)
     finally:
         bar.close()
     return recipe, outcome, budget
@@ -480,12 +493,11 @@ def resumable(recipe: Recipe) -> bool:
     Returns
     -------
     bool
-        True for the methods of :func:`fepg.train.train` and of
-        :func:`fepg.train.optimize` but CMA-ES.
+        True for every method but CMA-ES: those of :func:`fepg.train.train`,
+        :func:`fepg.train.optimize`, :func:`fepg.train.run_online` and
+        :func:`fepg.train.learn_jump`.
     """
-    if recipe.loop == "train":
-        return True
-    return recipe.loop == "optimize" and recipe.harness != "CMA-ES"
+    return not (recipe.loop == "optimize" and recipe.harness == "CMA-ES")
 
 
 def check(args: argparse.Namespace) -> None:
@@ -534,15 +546,10 @@ def check(args: argparse.Namespace) -> None:
         )
     if args.resume:
         if not resumable(recipe):
-            why = {
-                "optimize": "fepg.train.optimize cannot checkpoint CMA-ES (the cma "
-                "package saves its state only by pickle)",
-                "online": "fepg.train.run_online writes no checkpoint",
-                "jump": "fepg.train.learn_jump writes no checkpoint",
-            }[recipe.loop]
             raise UsageError(
                 f"--resume is not supported for {args.method} on {args.task}: "
-                f"{why}; rerun without --resume"
+                "fepg.train.optimize cannot checkpoint CMA-ES (the cma package saves its "
+                "state only by pickle); rerun without --resume"
             )
         if not npz_path(args.out / CHECKPOINT).exists():
             raise UsageError(
@@ -645,7 +652,7 @@ def run_command(args: argparse.Namespace) -> int:
         f"  θ: {np.asarray(outcome.theta).size} parameters, |θ| = "
         f"{np.linalg.norm(outcome.theta):.4g}",
         f"wrote {out}/: curve.png, trajectories.png, history.json, history.csv, theta.npz"
-        + (f", {CHECKPOINT}" if recipe.loop == "train" else ""),
+        + (f", {CHECKPOINT}" if resumable(recipe) else ""),
     ]
     print("\n".join(lines))
     return 0
