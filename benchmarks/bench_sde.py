@@ -18,6 +18,8 @@ Compared in one run, at K = 1000 paths x N = 1000 steps:
   floor;
 - both again replaying the recorded noise (``noise=paths.noise``), i.e. the
   integration loop alone, as sdeint gets its dW for free;
+- a hand-written 25-line numpy Euler loop for this one model, one thread
+  (:func:`hand_written_loop`): what one thread can do with numpy calls per step;
 - ``sdeint.itoEuler`` path by path, fed the same dW, timed on a subset of paths
   and scaled linearly to K;
 - the floor: ``rng.standard_normal((K, N, 3))`` alone;
@@ -133,6 +135,36 @@ def run_fepg(kind: str, k: int, n_steps: int, **kw) -> fs.Paths:
 def run_sdeint(dw: np.ndarray, t: np.ndarray) -> list[np.ndarray]:
     """sdeint.itoEuler on each path of dw (P, N, 3); returns the P trajectories."""
     return [sdeint.itoEuler(sde_f, sde_g, X0, t, dW=dw[i]) for i in range(dw.shape[0])]
+
+
+def hand_written_loop(k: int, n_steps: int) -> np.ndarray:
+    """The shortest fast numpy Euler loop for this model, one thread: a reference.
+
+    What fepg does on one thread, without its generality: states and increments
+    time-major, normals drawn in place 22 steps at a time and scaled while in cache,
+    ``C dW`` for 21 steps per matmul, the state of each step written in place. Not the
+    same numbers as fepg (one stream, not one per 1024-path block).
+    """
+    rng = np.random.default_rng(SEED)
+    dt = T_END / n_steps
+    dw = np.empty((n_steps, k, 3))
+    for lo in range(0, n_steps, 22):
+        piece = dw[lo : lo + 22]
+        rng.standard_normal(out=piece)
+        piece *= np.sqrt(dt)
+    xs = np.empty((n_steps + 1, k, 3))
+    xs[0] = X0
+    x, c_dw, c_t = xs[0], np.empty((21, k, 3)), np.ascontiguousarray(C.T)
+    for lo in range(0, n_steps, 21):
+        hi = min(lo + 21, n_steps)
+        np.matmul(dw[lo:hi], c_t, out=c_dw[: hi - lo])
+        for j in range(lo, hi):
+            out = xs[j + 1]
+            np.multiply(drift(0.0, x), dt, out=out)
+            out += x
+            out += c_dw[j - lo]
+            x = out
+    return xs.transpose(1, 0, 2)
 
 
 # -- the same problem in the libraries a user would pick instead (when installed) --
@@ -291,6 +323,7 @@ def timing_table(k: int, n_steps: int, n_subset: int, repeats: int) -> dict[str,
         "fepg additive, replay dW": lambda: simulate(MODELS["additive"], X0, t, k, noise=recorded),
         "fepg general, replay dW": lambda: simulate(MODELS["general"], X0, t, k, noise=recorded),
         "fepg per-path, replay dW": lambda: simulate(MODELS["per-path"], X0, t, k, noise=recorded),
+        "numpy loop, 25 lines": lambda: hand_written_loop(k, n_steps),
         "sdeint itoEuler": lambda: run_sdeint(dw_subset, t),
         "floor: standard_normal": lambda: rng.standard_normal((k, n_steps, 3)),
     }

@@ -162,7 +162,8 @@ class BackgroundDraw:
             hi = min(lo + BLOCK_PATHS, stop)
             view = self.dw if (lo, hi) == (start, stop) else self.dw[:, lo - start : hi - start]
             self._blocks.append((_stream(root, lo // BLOCK_PATHS, _DW), view))
-        self._steps = max(1, _DRAW_ELEMENTS // max(1, n * m))  # steps per published piece
+        # steps per published piece: one fill call per block (a Python round trip each)
+        self._steps = max(1, _DRAW_ELEMENTS // max(1, min(n, BLOCK_PATHS) * m))
         self._ready = threading.Condition()
         self._stop = False
         self._error: BaseException | None = None
@@ -177,7 +178,7 @@ class BackgroundDraw:
                     return
                 hi = min(lo + self._steps, n_steps)
                 for rng, view in self._blocks:
-                    fill_increments(rng, self._scale, view, lo, hi)
+                    fill_increments(rng, self._scale, view, lo, hi, few_calls=True)
                 with self._ready:
                     self.drawn = hi
                     self._ready.notify()

@@ -123,22 +123,34 @@ def fill_increments(
     out: NDArray[np.float64],
     lo: int,
     hi: int,
+    *,
+    few_calls: bool = False,
 ) -> None:
     """Draw steps ``lo .. hi-1`` of ``out`` (N, P, m), continuing ``rng``'s stream.
 
     Filling steps 0..a-1, then a..b-1, ... gives the numbers of one fill of 0..N-1:
     the stream is consumed in the C order of ``out`` whatever the pieces, and each
-    number is scaled by itself. With a C-contiguous ``out`` several steps are drawn
-    per call (:data:`_DRAW_ELEMENTS` normals), otherwise one step per call (each
-    ``out[k]`` must be C-contiguous).
+    number is scaled by itself. A C-contiguous ``out`` is drawn straight into, about
+    :data:`_DRAW_ELEMENTS` normals per call. Otherwise each ``out[k]`` must be
+    C-contiguous and is drawn one step per call, or, with ``few_calls``, pieces are drawn
+    into a scratch array and copied to ``out`` while in cache: a pass more over memory,
+    but fewer calls (for a thread that must take the GIL for each).
     """
     per_step = out[0].size if out.shape[0] else 0
-    span = max(1, _DRAW_ELEMENTS // max(1, per_step)) if out.flags.c_contiguous else 1
+    span = max(1, _DRAW_ELEMENTS // max(1, per_step))
+    scratch = None
+    if not out.flags.c_contiguous:
+        if few_calls:
+            scratch = np.empty((min(span, max(hi - lo, 0)), *out.shape[1:]))
+        else:
+            span = 1
     for a in range(lo, hi, span):
         b = min(a + span, hi)
-        piece = out[a:b]  # C-contiguous: whole steps of a contiguous buffer, or one step
+        piece = out[a:b] if scratch is None else scratch[: b - a]
         rng.standard_normal(out=piece)
         piece *= scale[a:b, None, None]
+        if scratch is not None:
+            out[a:b] = piece
 
 
 _DRAW_ELEMENTS = 1 << 16
