@@ -5,7 +5,11 @@ C dw``, C additive), ``save_at="final"``, ``record_noise=False``, ``chunk_size=1
 (16 x BLOCK_PATHS: 62 chunks) and the running cost of ``bench_memory.py``
 (``accumulate={"cost": (x**2).sum(1) dt}``), the same seed, three ways:
 
-- serial: ``executor=None`` (the chunks one after the other in this process);
+- serial: ``executor=None`` (the chunks one after the other in this process) on one
+  thread, ``background_draw=False``: the reference of the speed-up;
+- serial as it comes: simulate's default draws each chunk's increments on a second
+  thread while it integrates, so it uses up to two cores too (the workers below draw
+  on their own thread, the default with an executor);
 - process pool: ``executor=ProcessPoolExecutor(2)``, started and warmed before timing;
 - Dask: ``executor=distributed.Client(LocalCluster(n_workers=2, threads_per_worker=1))
   .get_executor()`` (when ``distributed`` is installed; ``--no-dask`` skips it), as it comes
@@ -61,11 +65,15 @@ ACCUMULATE = {"cost": lambda s: (s.x**2).sum(axis=1) * s.dt}
 PRE_SPAWN = "distributed.nanny.pre-spawn-environ"
 
 
-def run(n_paths, n_steps, chunk_size, executor=None):
+SERIAL = "serial, one thread"
+SERIAL_DEFAULT = "serial, draw thread (default)"
+
+
+def run(n_paths, n_steps, chunk_size, executor=None, background_draw=None):
     t = np.linspace(0.0, 1.0, n_steps + 1)
     return simulate(MODEL, X0, t, n_paths, seed=SEED, save_at="final", record_noise=False,
                     accumulate=ACCUMULATE, chunk_size=chunk_size, executor=executor,
-                    progress=False)  # fmt: skip
+                    progress=False, background_draw=background_draw)  # fmt: skip
 
 
 def maxrss_mib(who=resource.RUSAGE_SELF) -> float:
@@ -128,7 +136,7 @@ def main(argv=None) -> None:
     base_rss = maxrss_mib()
     pool = ProcessPoolExecutor(w)
     list(pool.map(abs, range(4 * w)))  # start the workers before timing
-    cases = {"serial": None, f"process pool ({w})": pool}
+    cases = {SERIAL: None, SERIAL_DEFAULT: None, f"process pool ({w})": pool}
     client = cluster = tuned_client = tuned = None
     if not args.no_dask:
         try:
@@ -162,7 +170,8 @@ def main(argv=None) -> None:
             for name, executor in cases.items():
                 owner = tuned_client if "MALLOC" in name else client if "Dask" in name else None
                 c0 = cpu_seconds(executor, owner)
-                seconds, paths = timed(lambda executor=executor: run(k, n, chunk, executor))
+                bg = False if name == SERIAL else None
+                seconds, paths = timed(lambda ex=executor, bg=bg: run(k, n, chunk, ex, bg))
                 used = cpu_seconds(executor, owner) - c0
                 best[name] = min(best[name], seconds)
                 cpu[name] = min(cpu[name], used)
@@ -181,10 +190,14 @@ def main(argv=None) -> None:
             f"{w} x that (speed-up on {w} idle cores, projected) |")  # fmt: skip
         say("|---|---:|---:|---:|---:|---:|---:|")
         for name, seconds in best.items():
-            eff = cpu["serial"] / cpu[name]
+            eff = cpu[SERIAL] / cpu[name]
+            # the serial default's two threads overlap for part of each chunk only
+            projected = (
+                "–" if name == SERIAL_DEFAULT else f"{(1 if name == SERIAL else w) * eff:.2f}x"
+            )
             say(f"| {name} | {seconds:.1f} | {seconds / (k * n) * 1e9:.1f} | "
-                f"{best['serial'] / seconds:.2f}x | {cpu[name]:.1f} | {eff:.3f} | "
-                f"{(w if name != 'serial' else 1) * eff:.2f}x |")  # fmt: skip
+                f"{best[SERIAL] / seconds:.2f}x | {cpu[name]:.1f} | {eff:.3f} | "
+                f"{projected} |")  # fmt: skip
         say()
         say("CPU: this process's process_time plus its workers' (/proc/<pid>/stat for the "
             "pool, process_time on each Dask worker), best of the rounds. The projection "
@@ -192,13 +205,14 @@ def main(argv=None) -> None:
             "ratio is meaningful, the wall ratio is what this run got.")  # fmt: skip
         say()
         say("final states and costs bit for bit equal across all runs: yes (asserted)")
-        for name in list(cases)[1:]:
-            ratio = best["serial"] / best[name]
+        for name in list(cases)[2:]:
+            ratio = best[SERIAL] / best[name]
             verdict = "MET" if ratio >= TARGET else "MISSED"
-            projected = w * cpu["serial"] / cpu[name]
+            projected = w * cpu[SERIAL] / cpu[name]
             say(
                 f"target speed-up >= {TARGET}x with {w} workers, {name}: **{verdict}** "
-                f"({ratio:.2f}x wall in this run; {projected:.2f}x projected from CPU time)"
+                f"({ratio:.2f}x wall in this run; {projected:.2f}x projected from CPU time; "
+                f"{best[SERIAL_DEFAULT] / best[name]:.2f}x against the serial default)"
             )
         say(f"mean final x = {ref.x[:, -1].mean(axis=0).round(5).tolist()}, "
             f"mean cost = {ref.totals['cost'].mean():.6f}")  # fmt: skip
@@ -210,7 +224,7 @@ def main(argv=None) -> None:
         say(f"dW of one chunk (chunk x N x m x 8 B): {dw_chunk / MIB:.1f} MiB; returned arrays "
             f"(x final + cost): {k * 4 * 8 / MIB:.1f} MiB")  # fmt: skip
         tracemalloc.start()
-        run(k, n, chunk, None)
+        run(k, n, chunk, None, False)
         _, peak_serial = tracemalloc.get_traced_memory()
         tracemalloc.stop()
         say(f"serial: tracemalloc peak {peak_serial / MIB:.1f} MiB = "
