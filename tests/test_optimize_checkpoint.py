@@ -1,9 +1,12 @@
 """``optimize(..., checkpoint=)``: a run interrupted after U updates and resumed to 2U
-gives, bit for bit, the thetas and history (but the wall times) of one run to 2U."""
+gives, bit for bit, the thetas and history (but the wall times) of one run to 2U, whether
+the method is resumed from its ``state()`` or, having none (CMAES), by replaying its
+recorded requests and answers."""
 
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -112,13 +115,23 @@ def test_refusals(tmp_path):
     with pytest.raises(ValueError, match="fixed seed"):
         optimize(CEM([0.0], 1.0, seed=1), LQ, max_rollouts=40, seed=None,
                  checkpoint=tmp_path / "a")  # fmt: skip
-    with pytest.raises(NotImplementedError, match=r"CMAES cannot be checkpointed.*pickle"):
-        optimize(CMAES([0.0], 1.0, seed=1), LQ, max_rollouts=40, seed=0,
-                 checkpoint=tmp_path / "b")  # fmt: skip
+    with pytest.raises(TypeError, match=r"Half cannot be checkpointed: .*state\(\) but no load"):
+        optimize(Half(), LQ, max_rollouts=40, seed=0, checkpoint=tmp_path / "b")
+    with pytest.raises(TypeError, match=r"no state\(\).*replaying.*'actions' rollouts"):
+        optimize(Stateless(CASES["GradientDescent"][0]()), VIA, max_rollouts=40, seed=0,
+                 checkpoint=tmp_path / "e")  # fmt: skip
     with pytest.raises(FileNotFoundError, match="does not exist"):
         optimize(CEM([0.0], 1.0, seed=1), LQ, max_rollouts=40, seed=0,
                  checkpoint=tmp_path / "no" / "c")  # fmt: skip
     assert not list(tmp_path.iterdir())
+
+
+class Half:
+    """A method with state() but no load_state(state)."""
+
+    def __init__(self):
+        cem = CEM([0.0], 1.0, n_rollouts=10, seed=1)
+        self.mean, self.ask, self.tell, self.state = cem.mean, cem.ask, cem.tell, cem.state
 
 
 def test_a_damaged_checkpoint_is_a_file_format_error(tmp_path):
@@ -145,3 +158,160 @@ def test_the_state_is_json_and_arrays_and_round_trips(name):
     np.testing.assert_array_equal(other.mean, method.mean)
     a, b = method.ask(), other.ask()
     np.testing.assert_array_equal(getattr(a, "thetas", a), getattr(b, "thetas", b))
+
+
+# ---- resumed by replay: methods without state() and load_state(state) -------------------
+
+
+class Stateless:
+    """A method of the family with its state() and load_state(state) hidden: optimize
+    resumes it by replay."""
+
+    def __init__(self, method):
+        self._method = method
+
+    def __repr__(self):
+        return f"Stateless({self._method!r})"
+
+    @property
+    def mean(self):
+        return self._method.mean
+
+    def ask(self):
+        return self._method.ask()
+
+    def tell(self, asked, answer):
+        return self._method.tell(asked, answer)
+
+
+class Interrupting:
+    """The task, raising once ``costs`` or ``step_costs`` has answered ``calls`` requests
+    (a run killed after that many updates: its checkpoint holds them all)."""
+
+    def __init__(self, task, calls):
+        self._task, self.calls = task, calls
+
+    def __getattr__(self, name):
+        return getattr(self._task, name)
+
+    def _count(self):
+        if self.calls == 0:
+            raise KeyboardInterrupt("interrupted")
+        self.calls -= 1
+
+    def costs(self, thetas, seed):
+        self._count()
+        return self._task.costs(thetas, seed)
+
+    def step_costs(self, thetas, seed):
+        self._count()
+        return self._task.step_costs(thetas, seed)
+
+
+def cmaes(seed=1, std0=1.0):
+    pytest.importorskip("cma")
+    return CMAES([0.0], std0, n_rollouts=10, seed=seed)
+
+
+def _same_result(a, b):
+    _same_run(a, b)
+    np.testing.assert_array_equal(a.costs, b.costs)
+
+
+REPLAYED = {
+    "CMAES": (cmaes, 10),  # CMAES has no state(): replayed as it is
+    "Stateless(PI2)": (lambda: Stateless(CASES["PI2"][0]()), 10),  # (K, N, P) asks
+}
+
+
+@pytest.mark.parametrize("name", REPLAYED)
+def test_a_replayed_run_to_a_smaller_budget_resumes_to_the_uninterrupted_run(name, tmp_path):
+    make, per = REPLAYED[name]
+    whole = optimize(make(), LQ, max_rollouts=2 * U * per, seed=7)
+    assert whole.n_updates == 2 * U and np.all(np.isfinite(whole.costs))
+    path = tmp_path / "run.npz"
+    first = optimize(make(), LQ, max_rollouts=U * per + per // 2, seed=7, checkpoint=path)
+    assert first.n_updates == U
+    with np.load(path, allow_pickle=False) as data:  # plain arrays, no pickle
+        n = U * per * (LQ.n_steps if "PI2" in name else 1)  # U asks of (K, [N,] P = 1)
+        assert data["replay/asked"].shape == data["replay/answers"].shape == (n,)
+    resumed = optimize(make(), LQ, max_rollouts=2 * U * per, seed=7, checkpoint=path)
+    _same_result(resumed, whole)
+    np.testing.assert_array_equal(resumed.history["rollouts"], per * np.arange(1, 2 * U + 1))
+    # resumed again (the checkpoint now holds all 2U), to a larger budget
+    again = optimize(make(), LQ, max_rollouts=3 * U * per, seed=7, checkpoint=path)
+    _same_result(again, optimize(make(), LQ, max_rollouts=3 * U * per, seed=7))
+
+
+@pytest.mark.parametrize("name", REPLAYED)
+def test_a_replayed_run_interrupted_by_an_exception_resumes_bit_for_bit(name, tmp_path):
+    make, per = REPLAYED[name]
+    whole = optimize(make(), LQ, max_rollouts=2 * U * per, seed=7)
+    path = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        optimize(make(), Interrupting(LQ, U), max_rollouts=2 * U * per, seed=7,
+                 checkpoint=path)  # fmt: skip
+    # U more answers are enough: the replay of the first U updates asks the task for none
+    resumed = optimize(make(), Interrupting(LQ, U), max_rollouts=2 * U * per, seed=7,
+                       checkpoint=path)  # fmt: skip
+    _same_result(resumed, whole)
+
+
+def test_a_cmaes_of_another_seed_or_std0_is_refused(tmp_path):
+    path = tmp_path / "c.npz"
+    optimize(cmaes(), LQ, max_rollouts=30, seed=7, checkpoint=path)
+    before = path.read_bytes()
+    # another std0 is another configuration (the method's repr), another start too
+    with pytest.raises(ValueError, match=r"another configuration.*std0=2\.0"):
+        optimize(cmaes(std0=2.0), LQ, max_rollouts=60, seed=7, checkpoint=path)
+    with pytest.raises(ValueError, match=r"another configuration.*start\.mean"):
+        optimize(CMAES([0.5], 1.0, n_rollouts=10, seed=1), LQ, max_rollouts=60, seed=7,
+                 checkpoint=path)  # fmt: skip
+    # another seed is not in the repr: the replay's first ask differs
+    diverged = rf"checkpoint {re.escape(str(path))} does not replay: at update \(generation\) 0"
+    with pytest.raises(ValueError, match=rf"{diverged}, request 1 of 3, method.ask\(\).*not "
+                       r"deterministic"):  # fmt: skip
+        optimize(cmaes(seed=2), LQ, max_rollouts=60, seed=7, checkpoint=path)
+    assert path.read_bytes() == before  # nothing written
+
+
+def _forge(path, change):
+    data = read_npz(path, kind="checkpoint")
+    change(data)
+    write_npz(path, data, kind="checkpoint")
+
+
+def test_a_forged_replay_that_diverges_is_refused_naming_the_generation(tmp_path):
+    path = tmp_path / "f.npz"
+    optimize(cmaes(), LQ, max_rollouts=50, seed=7, checkpoint=path)
+    good = read_npz(path, kind="checkpoint")
+
+    def ask(data):  # the third generation's first parameter vector
+        data["replay/asked"] = data["replay/asked"].copy()
+        data["replay/asked"][20] = np.nextafter(data["replay/asked"][20], np.inf)
+
+    _forge(path, ask)
+    with pytest.raises(ValueError, match=rf"checkpoint {re.escape(str(path))} does not replay: "
+                       r"at update \(generation\) 2, request 3 of 5, method.ask\(\)"):  # fmt: skip
+        optimize(cmaes(), LQ, max_rollouts=100, seed=7, checkpoint=path)
+
+    def answer(data):  # a cost told at generation 1 made the best: the mean after it differs
+        data.update(good)
+        data["replay/answers"] = data["replay/answers"].copy()
+        data["replay/answers"][12] = -1e9
+
+    _forge(path, answer)
+    with pytest.raises(ValueError, match=r"at update \(generation\) 1, request 2 of 5, the "
+                       r"mean after the update is not the one recorded"):  # fmt: skip
+        optimize(cmaes(), LQ, max_rollouts=100, seed=7, checkpoint=path)
+
+
+def test_a_damaged_replay_log_is_a_file_format_error(tmp_path):
+    path = tmp_path / "d.npz"
+    optimize(cmaes(), LQ, max_rollouts=30, seed=7, checkpoint=path)
+    _forge(path, lambda data: data.update({"replay/asked": data["replay/asked"][:-1]}))
+    with pytest.raises(FileFormatError, match=rf"{re.escape(str(path))} is damaged.*replay/asked"):
+        optimize(cmaes(), LQ, max_rollouts=60, seed=7, checkpoint=path)
+    _forge(path, lambda data: data.pop("replay/answers"))
+    with pytest.raises(FileFormatError, match=r"damaged.*replay/answers"):
+        optimize(cmaes(), LQ, max_rollouts=60, seed=7, checkpoint=path)

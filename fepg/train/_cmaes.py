@@ -15,6 +15,13 @@ is given) except these options:
 
 ``cma``'s own termination criteria (``es.stop()``) are not applied: the loop stops at
 its rollout budget.
+
+``CMAES`` has no ``state()`` or ``load_state(state)``: ``cma`` saves its strategy only by
+pickle, which fepg neither writes nor reads. :func:`fepg.train.optimize` checkpoints it
+by *replay* instead: the checkpoint records every population asked and the costs told,
+and a resumed run re-asks a new ``CMAES`` of the same settings and seed and tells it the
+recorded costs, without a rollout (the run is deterministic given its seed and the
+costs); an ask that is not the recorded one bit for bit is refused.
 """
 
 from __future__ import annotations
@@ -82,41 +89,6 @@ class CMAES:
 
     def __repr__(self) -> str:
         return f"CMAES(n_rollouts={self.n_rollouts}, std0={self.std0})"
-
-    def state(self) -> dict:
-        """Refused: ``cma``'s state can only be saved by pickle.
-
-        Returns
-        -------
-        dict
-            Never: this raises.
-
-        Raises
-        ------
-        NotImplementedError
-            Always; fepg neither writes nor reads pickles, so CMAES cannot be
-            checkpointed (run it without ``checkpoint=`` / ``--resume``).
-        """
-        raise NotImplementedError(
-            "CMAES cannot be checkpointed: the cma package's CMAEvolutionStrategy saves "
-            "its state only by pickle, which fepg neither writes nor reads; run it "
-            "without a checkpoint"
-        )
-
-    def load_state(self, state: dict) -> None:
-        """Refused, as :meth:`state`.
-
-        Parameters
-        ----------
-        state : dict
-            Ignored.
-
-        Raises
-        ------
-        NotImplementedError
-            Always.
-        """
-        self.state()
 
     @property
     def mean(self) -> NDArray[np.float64]:
