@@ -119,10 +119,14 @@ def test_resume_continues_from_the_checkpoint(tmp_path):
     assert json.loads((out / "history.json").read_text()) == first
 
 
-def test_resume_continues_an_ask_tell_method(tmp_path):
-    # pibb runs through fepg.train.optimize: resumed to 60 rollouts it is the run to 60
+@pytest.mark.parametrize("method", ["pibb", "cmaes"])
+def test_resume_continues_an_ask_tell_method(method, tmp_path):
+    # pibb and cmaes run through fepg.train.optimize: resumed to 60 rollouts, either is the
+    # run to 60 (pibb from its state(), cmaes by replaying its 3 recorded generations)
+    if method == "cmaes":
+        pytest.importorskip("cma")
     out, whole = tmp_path / "out", tmp_path / "whole"
-    base = ("run", "via-point", "--method", "pibb")
+    base = ("run", "via-point", "--method", method)
     assert fepg(*base, "--rollouts", "30", "--out", str(out), cwd=tmp_path).returncode == 0
     assert (out / "checkpoint.npz").exists()
     resumed = fepg(*base, "--rollouts", "60", "--out", str(out), "--resume", cwd=tmp_path)
@@ -130,7 +134,7 @@ def test_resume_continues_an_ask_tell_method(tmp_path):
     assert "resumed" in resumed.stdout
     assert fepg(*base, "--rollouts", "60", "--out", str(whole), cwd=tmp_path).returncode == 0
     second = json.loads((out / "history.json").read_text())
-    assert second["updates"] > 1
+    assert second["updates"] > 1 and second["method"] == method
     assert second == json.loads((whole / "history.json").read_text())
     np.testing.assert_array_equal(
         read_npz(out / "theta.npz", kind="theta")["theta"],

@@ -50,8 +50,7 @@ BAD = [
     (lambda t: ["run", "via-point", "--out", str(t / "empty"), "--resume"],
      r"--resume: no checkpoint .*checkpoint.npz", "resume-none"),
     (lambda t: ["run", "via-point", "--method", "cmaes", "--out", str(t / "o"), "--resume"],
-     r"--resume is not supported for cmaes on via-point: fepg.train.optimize cannot "
-     r"checkpoint CMA-ES .*pickle", "resume-cmaes"),
+     r"--resume: no checkpoint .*checkpoint.npz", "resume-cmaes-none"),
     (lambda t: ["run", "via-point", "--method", "pibb", "--out", str(t / "empty"), "--resume"],
      r"--resume: no checkpoint .*checkpoint.npz", "resume-pibb-none"),
     (lambda t: ["run", "arm", "--out", str(t / "empty"), "--resume"],

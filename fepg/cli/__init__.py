@@ -5,7 +5,7 @@
   [--workers W | --scheduler ADDRESS] [--resume]``: trains, writes ``curve.png``,
   ``trajectories.png``, ``history.json``, ``history.csv`` and ``theta.npz`` to DIR and
   prints a summary; ``--resume`` continues the run's ``checkpoint.npz`` in DIR to the
-  budget given, as if uninterrupted (every method but cmaes).
+  budget given, as if uninterrupted (every method; cmaes by replaying its generations).
 - ``fepg compare TASK --methods A,B --seeds N``: the family harness (:mod:`fepg.harness`)
   with its tuned settings; writes ``table.md``, ``table.csv`` and ``curves.png``.
 - ``fepg demo``: the tour (a jump diffusion against its closed form, the two primitive tasks).
@@ -88,7 +88,7 @@ def _parser() -> Parser:
             p.add_argument(
                 "--resume",
                 action="store_true",
-                help="continue the checkpoint in DIR to this budget (every method but cmaes)",
+                help="continue the checkpoint in DIR to this budget, as if uninterrupted",
             )
         p.add_argument("--debug", **_DEBUG)
     add_demo(sub)

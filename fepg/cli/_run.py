@@ -9,7 +9,9 @@ checkpoint ``checkpoint.npz`` in DIR, to the budget given (which may be larger t
 first run's): :func:`fepg.train.train` and :func:`fepg.train.optimize` write it after every
 update, :func:`fepg.train.run_online` (pgsd, true-gradient) every 500 steps and
 :func:`fepg.train.learn_jump` (sign-rule) every 100 trials, each after its last too; the
-resumed run's ``history.json`` is the uninterrupted run's. Every method but cmaes resumes.
+resumed run's ``history.json`` is the uninterrupted run's. Every method resumes (cmaes by
+replaying its recorded generations, as :func:`fepg.train.optimize` does for a method
+without ``state()``).
 """
 
 from __future__ import annotations
@@ -91,7 +93,9 @@ class _Bar:
 
 
 class _Reporting:
-    """An ask/tell method that moves the bar after every update (same asks, same tells)."""
+    """An ask/tell method that moves the bar after every update (same asks, same tells);
+    ``state()`` and ``load_state(state)`` are the method's, where it has them (else
+    :func:`fepg.train.optimize` resumes it by replay)."""
 
     def __init__(self, method: Any, bar: _Bar, per_rollout: int) -> None:
         self.method, self.bar, self.per, self.used = method, bar, per_rollout, 0
@@ -99,15 +103,14 @@ class _Reporting:
     def __repr__(self) -> str:
         return repr(self.method)
 
+    def __getattr__(self, name):
+        if name in ("state", "load_state"):
+            return getattr(self.__dict__["method"], name)
+        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
+
     @property
     def mean(self):
         return self.method.mean
-
-    def state(self):
-        return self.method.state()
-
-    def load_state(self, state):
-        self.method.load_state(state)
 
     def ask(self):
         return self.method.ask()
@@ -231,13 +234,12 @@ def _run_family(task_name, recipe, budget, seed, out, resume, bar):
     else:
         method = spec.make(theta0, setting, seed)
     per = EPISODE if name == "arm" else 1
-    checkpoint = None if recipe.harness == "CMA-ES" else _fresh_checkpoint(out, resume)
     result = optimize(
         _Reporting(method, bar, per),
         task,
         max_rollouts=budget // per,
         seed=seed,
-        checkpoint=checkpoint,
+        checkpoint=_fresh_checkpoint(out, resume),
     )
     history = {k: v for k, v in result.history.items() if k != "seconds"}
     used = int(history["rollouts"][-1]) * per if len(history["rollouts"]) else 0
@@ -493,11 +495,11 @@ def resumable(recipe: Recipe) -> bool:
     Returns
     -------
     bool
-        True for every method but CMA-ES: those of :func:`fepg.train.train`,
-        :func:`fepg.train.optimize`, :func:`fepg.train.run_online` and
-        :func:`fepg.train.learn_jump`.
+        True for the methods of the loops that checkpoint, which are all of them:
+        :func:`fepg.train.train`, :func:`fepg.train.optimize` (CMA-ES by replay),
+        :func:`fepg.train.run_online` and :func:`fepg.train.learn_jump`.
     """
-    return not (recipe.loop == "optimize" and recipe.harness == "CMA-ES")
+    return recipe.loop in ("train", "optimize", "online", "jump")
 
 
 def check(args: argparse.Namespace) -> None:
@@ -547,9 +549,8 @@ def check(args: argparse.Namespace) -> None:
     if args.resume:
         if not resumable(recipe):
             raise UsageError(
-                f"--resume is not supported for {args.method} on {args.task}: "
-                "fepg.train.optimize cannot checkpoint CMA-ES (the cma package saves its "
-                "state only by pickle); rerun without --resume"
+                f"--resume is not supported for {args.method} on {args.task}: its loop "
+                f"{recipe.loop!r} writes no checkpoint; rerun without --resume"
             )
         if not npz_path(args.out / CHECKPOINT).exists():
             raise UsageError(
