@@ -77,6 +77,8 @@ def test_quick_mode_runs(tmp_path):
     assert (tmp_path / "family_arm.png").exists()
 
 
+# the run diverges on purpose: numpy's overflow warnings are expected
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_a_diverging_run_is_reported_not_raised(family):
     used, metrics, _ = family.run_job(("PGSD (online)", "arm", 0, {"step": 1000.0}, 300))
     assert metrics[-1] == np.inf and used[-1] == 300

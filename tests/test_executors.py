@@ -111,6 +111,8 @@ def test_recorded_noise_per_path_starts_and_replay_travel_too(pool, client):
 
 
 # -- failures -----------------------------------------------------------------------------------
+# the sentinel path turns NaN on purpose (numpy's invalid-value warning is expected)
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_a_worker_that_raises_raises_the_same_error_naming_its_block(pool, client):
     x0 = np.ones((4 * BLOCK_PATHS, 1))
     x0[2500] = SENTINEL  # block 2
