@@ -14,7 +14,8 @@ from ._model import Dimensions, JumpDiffusion, PoissonJumps
 from ._noise import BLOCK_PATHS, JumpEvents, Noise, SeedLike, draw_brownian_increments, root_seed
 from ._paths import Paths
 from ._schemes import SCHEMES, SRI2, Euler, JumpAdaptedEuler, Milstein, Scheme
-from ._simulate import NonFiniteError, Step, simulate
+from ._simulate import Step, simulate
+from ._step_checks import NonFiniteError
 from .executors import ExecutorError
 from .files import FileFormatError
 

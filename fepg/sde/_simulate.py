@@ -16,7 +16,6 @@ from ._model import Dimensions, JumpDiffusion
 from ._noise import BLOCK_PATHS, Noise, SeedLike, concatenate, draw_noise, root_seed
 from ._paths import Paths
 from ._schemes import SCHEMES, StepInputs
-from ._schemes._base import event_jumps
 from ._simulate_inputs import (
     check_noise,
     check_save_at,
@@ -24,9 +23,15 @@ from ._simulate_inputs import (
     initial_states,
     resolve_n_paths,
 )
+from ._step_checks import (
+    accumulator_output,
+    nonfinite_culprit,
+    on_nonfinite_state,
+    policy_output,
+)
 from .executors import check_executor, dumps, progress_flag, run_chunks
 
-__all__ = ["NonFiniteError", "Policy", "Step", "simulate"]
+__all__ = ["Policy", "Step", "simulate"]
 
 Policy = Callable[[float, NDArray[np.float64]], ArrayLike]
 
@@ -37,43 +42,6 @@ least 8 tasks when there are that many blocks)."""
 _CHECK_EVERY = 16
 """With every state stored, NaN/inf are looked for once per window of this many
 steps (one reduction), then located exactly to the first bad step."""
-
-
-class NonFiniteError(FloatingPointError):
-    """A path produced NaN or inf.
-
-    Parameters
-    ----------
-    path : int
-        Index of the first bad path in the batch.
-    step : int
-        Step whose result was non-finite (from ``t[step]`` to ``t[step + 1]``).
-    time : float
-        ``t[step]``.
-    method : str
-        The scheme in use.
-    reason : str, optional
-        What was not finite there, when known (e.g. "the policy returned NaN or inf at
-        the path's state"), found by evaluating the coefficients once more after the fact.
-    """
-
-    def __init__(self, path: int, step: int, time: float, method: str, reason: str = "") -> None:
-        self.path, self.step, self.time, self.reason = path, step, time, reason
-        self.method = method
-        why = f": {reason}" if reason else ""
-        super().__init__(
-            f"path {path} became non-finite (NaN or inf) in step {step} "
-            f"(t = {time:.6g} -> next grid point) with method {method!r}{why}; "
-            "pass on_nonfinite='flag' to mark such paths instead of raising"
-        )
-
-    def __reduce__(self):
-        # rebuilt from its fields (not from the message): it crosses process boundaries
-        return (
-            type(self),
-            (self.path, self.step, self.time, self.method, self.reason),
-            self.__dict__,
-        )
 
 
 @dataclass(frozen=True)
@@ -254,7 +222,7 @@ def simulate(
     probe_x = initial_states(x0, 0, min(k_total, chunk_size))
     probe_u = None
     if policy is not None:
-        probe_u = _policy_output(policy(grid[0], probe_x), probe_x.shape[0], None, 0, grid[0])
+        probe_u = policy_output(policy(grid[0], probe_x), probe_x.shape[0], None, 0, grid[0])
         if strict and not np.all(np.isfinite(probe_u)):
             raise ValueError(f"policy returned NaN or inf at t = {grid[0]:.6g} (its first call)")
     dims = model.probe(grid[0], probe_x, probe_u, check_finite=strict)
@@ -449,7 +417,7 @@ def _integrate_chunk(
             x_i, u_i = xs[i], None if us is None else us[i]
         else:
             x_i, u_i = x, u
-        return _culprit(model, inputs, i, grid[i], x_i, u_i, row, policy is not None)
+        return nonfinite_culprit(model, inputs, i, grid[i], x_i, u_i, row, policy is not None)
 
     u_shape = (k, dims.p)
     step_fn = scheme.stepper(inputs)
@@ -466,7 +434,7 @@ def _integrate_chunk(
         if policy is not None:
             u = policy(tj, x)
             if u.__class__ is not np.ndarray or u.shape != u_shape or u.dtype != np.float64:
-                u = _policy_output(u, k, dims.p, j, tj)  # convert, or say what is wrong
+                u = policy_output(u, k, dims.p, j, tj)  # convert, or say what is wrong
             if us is not None:
                 us[j] = u
         out = dest[j]
@@ -475,17 +443,19 @@ def _integrate_chunk(
             out[...] = x_next
         if not save_all:
             if not np.isfinite(np.add.reduce(x_next, axis=None)):
-                _on_nonfinite(x_next, j, tj, bad_step, offset, scheme.name, explain)
+                on_nonfinite_state(x_next, j, tj, bad_step, offset, scheme.name, explain)
         elif (j + 1) % _CHECK_EVERY == 0 or j + 1 == n_steps:
             # stored states: one reduction over the last window of steps, then locate
             lo = j + 1 - ((j % _CHECK_EVERY) + 1)
             if not np.isfinite(np.add.reduce(xs[lo + 1 : j + 2], axis=None)):
                 for i in range(lo, j + 1):
-                    _on_nonfinite(xs[i + 1], i, grid[i], bad_step, offset, scheme.name, explain)
+                    on_nonfinite_state(
+                        xs[i + 1], i, grid[i], bad_step, offset, scheme.name, explain
+                    )
         if accumulate:
             step = Step(j, tj, steps[j], x, x_next, u, inputs.dw[j], inputs.dn[j])
             for name, fn in accumulate.items():
-                value = _accumulated(fn(step), name, k, totals.get(name), j)
+                value = accumulator_output(fn(step), name, k, totals.get(name), j)
                 if j == 0:
                     totals[name] = value.copy()
                 else:
@@ -500,100 +470,6 @@ def _integrate_chunk(
                     f"finite for paths {(offset + rows[:10]).tolist()}"
                 )
     return xs, us, totals, bad_step
-
-
-def _accumulated(value, name, k, total, j) -> NDArray[np.float64]:
-    """An accumulator's output: (K, ...) at step 0, the shape of its total after (O(1))."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"accumulate[{name!r}] must return an array with leading dimension K={k}, got a "
-            f"{type(value).__name__} at step {j}"
-        ) from None
-    if total is None:
-        if arr.ndim == 0 or arr.shape[0] != k:
-            raise ValueError(
-                f"accumulate[{name!r}] must return an array with leading dimension K={k}, "
-                f"got shape {arr.shape}"
-            )
-    elif arr.shape != total.shape:
-        raise ValueError(
-            f"accumulate[{name!r}] returned shape {arr.shape} at step {j}, but shape "
-            f"{total.shape} at step 0: the shape must stay the same"
-        )
-    return arr
-
-
-def _policy_output(value, k, p, j, tj) -> NDArray[np.float64]:
-    """The policy's control (K, p), checked in O(1) (p None: any width, the first call)."""
-    try:
-        u = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        want = f"({k}, {'p' if p is None else p})"
-        raise ValueError(
-            f"policy must return an array of shape {want}, got a {type(value).__name__} at "
-            f"step {j} (t = {tj:.6g})"
-        ) from None
-    if u.ndim != 2 or u.shape[0] != k or (p is not None and u.shape[1] != p):
-        want = f"({k}, {'p' if p is None else p})"
-        at = "" if p is None else f" at step {j} (t = {tj:.6g})"
-        raise ValueError(f"policy must return an array of shape {want}, got shape {u.shape}{at}")
-    return u
-
-
-def _on_nonfinite(x_next, j, tj, bad_step, offset, method, explain=None):
-    bad = ~np.isfinite(x_next).all(axis=1)
-    if not bad.any():  # the sum overflowed although every entry is finite
-        return
-    if bad_step is None:
-        row = int(np.flatnonzero(bad)[0])
-        reason = explain(j, row) if explain is not None else ""
-        raise NonFiniteError(offset + row, j, float(tj), method, reason)
-    new = bad & (bad_step < 0)
-    bad_step[new] = j
-
-
-def _culprit(model, inputs, j, tj, x, u, row, has_policy) -> str:
-    """Which input of step j was NaN or inf for path ``row`` (after a failure only).
-
-    The coefficients are evaluated once more on the whole chunk at the step's start
-    (the state there is finite); a callable that fails now is simply not blamed.
-    """
-    name = model.name
-    with np.errstate(all="ignore"):
-        try:
-            if has_policy and u is not None and not np.all(np.isfinite(u[row])):
-                return "the policy returned NaN or inf at the path's state"
-            if not np.all(np.isfinite(inputs.dw[j][row])):
-                return "the replayed noise holds NaN or inf (dW)"
-            f = np.asarray(model.drift_at(tj, x, u), dtype=float)
-            if not np.all(np.isfinite(f[row])):
-                return f"the drift of {name} returned NaN or inf at the path's state"
-            c = np.asarray(model.diffusion_at(tj, x), dtype=float)
-            if not np.all(np.isfinite(c if model.noise == "additive" else c[row])):
-                return f"the diffusion of {name} returned NaN or inf at the path's state"
-            if model.diffusion_derivative is not None:
-                d = np.asarray(model.diffusion_derivative(tj, x), dtype=float)
-                if not np.all(np.isfinite(d[row])):
-                    return f"the diffusion_derivative of {name} returned NaN or inf"
-            ev, rows = inputs.noise.events, inputs.events_in_step(j)
-            if model.jumps is not None and rows is not None:
-                mine = rows[ev.path[rows] == row]
-                if mine.size and not np.all(np.isfinite(ev.mark[mine])):
-                    return f"the marks sampler of {name} returned NaN or inf"
-                if mine.size:
-                    h = np.asarray(
-                        event_jumps(model, ev, mine, tj, np.repeat(x[row : row + 1], mine.size, 0))
-                    )
-                    if not np.all(np.isfinite(h)):
-                        return f"the jump amplitude of {name} returned NaN or inf"
-        except Exception:  # a diagnosis only: the NonFiniteError is raised anyway
-            return ""
-    return (
-        "every coefficient is finite at the start of the step, so the step itself "
-        "overflowed (the path diverges, or the grid is too coarse)"
-    )
 
 
 def _assemble(parts, grid, save_idx, noise, record_noise, method, has_policy) -> Paths:
