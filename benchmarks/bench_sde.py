@@ -307,19 +307,33 @@ def verdict(value: float, target: float) -> str:
     return "MET" if value <= target else f"MISSED by {value / target:.2f}x"
 
 
+ONE_THREAD = {"background_draw": False}
+FEPG_CASES = (
+    ("fepg additive", "additive", {}),
+    ("fepg general", "general", {}),
+    ("fepg general, per-path C", "per-path", {}),
+    ("additive, one thread", "additive", ONE_THREAD),
+    ("general, one thread", "general", ONE_THREAD),
+    ("per-path C, one thread", "per-path", ONE_THREAD),
+)
+"""fepg's three diffusions, with the default draw thread and on one thread."""
+
+
+def fepg_cases(k: int, n_steps: int) -> dict[str, Callable[[], object]]:
+    """The timed calls of :data:`FEPG_CASES` at K = k, N = n_steps."""
+    return {
+        name: lambda kind=kind, kw=kw: run_fepg(kind, k, n_steps, **kw)
+        for name, kind, kw in FEPG_CASES
+    }
+
+
 def timing_table(k: int, n_steps: int, n_subset: int, repeats: int) -> dict[str, float]:
     t = grid(n_steps)
     recorded = run_fepg("additive", k, n_steps).noise
     dw_subset = recorded.dW[:n_subset]
     rng = np.random.default_rng(SEED)
-    one = {"background_draw": False}
     cases: dict[str, Callable[[], object]] = {
-        "fepg additive": lambda: run_fepg("additive", k, n_steps),
-        "fepg general": lambda: run_fepg("general", k, n_steps),
-        "fepg general, per-path C": lambda: run_fepg("per-path", k, n_steps),
-        "additive, one thread": lambda: run_fepg("additive", k, n_steps, **one),
-        "general, one thread": lambda: run_fepg("general", k, n_steps, **one),
-        "per-path C, one thread": lambda: run_fepg("per-path", k, n_steps, **one),
+        **fepg_cases(k, n_steps),
         "fepg additive, replay dW": lambda: simulate(MODELS["additive"], X0, t, k, noise=recorded),
         "fepg general, replay dW": lambda: simulate(MODELS["general"], X0, t, k, noise=recorded),
         "fepg per-path, replay dW": lambda: simulate(MODELS["per-path"], X0, t, k, noise=recorded),
@@ -393,7 +407,7 @@ def others_table(k: int, n_steps: int, repeats: int) -> None:
         print()
         return
     cases["fepg additive"] = lambda: run_fepg("additive", k, n_steps)
-    cases["additive, one thread"] = lambda: run_fepg("additive", k, n_steps, background_draw=False)
+    cases["additive, one thread"] = lambda: run_fepg("additive", k, n_steps, **ONE_THREAD)
     cases["floor: standard_normal"] = lambda: rng.standard_normal((k, n_steps, 3))
     res = best_of_interleaved(cases, repeats)
     floor, fa = res["floor: standard_normal"], res["fepg additive"]
@@ -407,15 +421,9 @@ def others_table(k: int, n_steps: int, repeats: int) -> None:
 def large_batch(k: int, n_steps: int, repeats: int) -> None:
     """fepg against the floor at many paths (several 1024-path seed blocks in one chunk)."""
     rng = np.random.default_rng(SEED)
-    one = {"background_draw": False}
     res = best_of_interleaved(
         {
-            "fepg additive": lambda: run_fepg("additive", k, n_steps),
-            "fepg general": lambda: run_fepg("general", k, n_steps),
-            "fepg general, per-path C": lambda: run_fepg("per-path", k, n_steps),
-            "additive, one thread": lambda: run_fepg("additive", k, n_steps, **one),
-            "general, one thread": lambda: run_fepg("general", k, n_steps, **one),
-            "per-path C, one thread": lambda: run_fepg("per-path", k, n_steps, **one),
+            **fepg_cases(k, n_steps),
             "floor: standard_normal": lambda: rng.standard_normal((k, n_steps, 3)),
         },
         repeats,
