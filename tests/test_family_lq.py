@@ -18,6 +18,7 @@ import sys
 
 import numpy as np
 import pytest
+from scipy.special import xlogy
 
 from fepg.gradients import PGPE
 from fepg.tasks import linear_quadratic_task
@@ -187,16 +188,66 @@ def test_pibb_at_zero_temperature_returns_the_best_sample():
     np.testing.assert_array_equal(pibb_weights(np.ones(4), 10.0), np.full(4, 0.25))
 
 
+# REPS guarantees KL(w ‖ uniform) <= ε exactly, for the KL as it computes it (the
+# fepg.train._reps module docstring): (1/K) Σ_i φ(K w_i), φ(t) = t log t − t + 1, by
+# t log1p(t − 1) − (t − 1) where |t − 1| <= 1/2. kl_to_uniform repeats those operations,
+# so its value is the one reps_weights compared with ε, bit for bit.
+REPS_LOG_ETA_TOL = 1e-10  # reps_weights' stated tolerance: log(η_hi / η_lo) <= 1e-10
+U = np.finfo(float).eps / 2  # the unit round-off
+
+
+def kl_to_uniform(w):
+    if np.all(w == w[0]):
+        return 0.0
+    t = w.size * w
+    r = t - 1.0
+    near = np.abs(r) <= 0.5
+    phi = np.empty_like(t)
+    phi[near] = t[near] * np.log1p(r[near]) - r[near]
+    phi[~near] = xlogy(t[~near], t[~near]) - r[~near]
+    return float(np.sum(np.maximum(phi, 0.0)) / w.size)
+
+
+def reps_active_tolerance(w, costs, eta, kl):
+    """tol with KL(w ‖ q) >= ε (1 − tol) wherever the bound binds.
+
+    reps_weights returns the weights at η_hi of a bisection bracket [η_lo, η_hi] with
+    KL(w_lo) > ε >= KL(w_hi) as computed and log(η_hi / η_lo) <= REPS_LOG_ETA_TOL. Along
+    log η the exact KL falls with slope s = Var_w(J) / (η² KL) (dKL/dβ = β Var_w(J),
+    β = 1/η); over a bracket that narrow s is constant to far better than the factor 2
+    allowed here, so KL(w_hi) >= KL(w_lo) (1 − 2 s REPS_LOG_ETA_TOL). Each computed KL
+    is within δ KL of the exact one: a term of the sum has error <= 8u|r_i| + 20u φ_i
+    (r_i = K w_i − 1; the rounding of K w_i, log1p or xlogy, the product and the
+    difference), the rounding of the weights themselves adds as much again, and
+    (1/K) Σ_i |r_i| <= √χ², χ² = (1/K) Σ_i r_i²; summation and the division by K add
+    (log₂ K + 1) u. Both ends' errors count: tol = 2 s REPS_LOG_ETA_TOL + 2δ, with
+    δ = 16 u √χ² / KL + (21 + log₂ K) u (about 5e-9 at ε = 1e-12, 4e-10 at ε = 0.1).
+    """
+    costs = np.asarray(costs, dtype=float)
+    k = w.size
+    mean = w @ costs
+    s = (w @ (costs - mean) ** 2) / (eta**2 * kl)
+    chi2 = np.mean((k * w - 1.0) ** 2)
+    delta = (16 * math.sqrt(chi2) / kl + 21 + math.log2(k)) * U
+    return 2 * s * REPS_LOG_ETA_TOL + 2 * delta
+
+
 @pytest.mark.parametrize("epsilon", [1e-12, 1e-8, 1e-4])
 def test_reps_with_a_vanishing_bound_does_not_move(epsilon):
     # KL(w ‖ uniform) <= ε and Pinsker: |μ' − θ̄| <= √(2ε) max_i |θ_i − θ̄|, θ̄ = μ here
     mu = np.array([-1.5, 0.2])
     reps = EpisodicREPS(mu, 0.3, n_rollouts=20, epsilon=epsilon, seed=0)
     thetas = symmetric_samples(mu, 0.3, 10)
-    info = reps.tell(thetas, np.random.default_rng(4).exponential(size=20))
+    costs = np.random.default_rng(4).exponential(size=20)
+    info = reps.tell(thetas, costs)
+    assert info["kl"] <= epsilon  # exactly: the bisection keeps the computed KL <= ε
+    w, eta = reps_weights(costs, epsilon)
+    assert kl_to_uniform(w) == info["kl"] and eta == info["eta"]
+    assert info["kl"] >= epsilon * (1 - reps_active_tolerance(w, costs, eta, info["kl"]))
+    # the factor covers the exact KL's excess over the computed one (δ above, < 1e-8)
+    # and the rounding of μ' = Σ w_i θ_i (a few ulps of |θ| <= 2)
     bound = math.sqrt(2 * epsilon) * np.abs(thetas - mu).max(0)
-    assert np.all(np.abs(reps.mean - mu) <= bound * (1 + 1e-6) + 1e-15)
-    assert info["kl"] <= epsilon * (1 + 1e-6)
+    assert np.all(np.abs(reps.mean - mu) <= bound * (1 + 1e-8) + 1e-15)
 
 
 @pytest.mark.parametrize("epsilon", [0.01, 0.1, 0.5, 1.0, 2.0])
@@ -205,15 +256,52 @@ def test_reps_weights_meet_the_kl_bound(epsilon):
     for _ in range(20):
         costs = rng.lognormal(size=30)
         w, eta = reps_weights(costs, epsilon)
-        kl = float(np.sum(w * np.log(30 * w)))
-        assert kl <= epsilon * (1 + 1e-6)
-        assert kl >= epsilon * (1 - 1e-4)  # the bound binds: ε < log 30
+        kl = kl_to_uniform(w)
+        assert kl <= epsilon
+        # the bound binds (ε < log 30) and is met to the solver's tolerance
+        assert kl >= epsilon * (1 - reps_active_tolerance(w, costs, eta, kl))
         np.testing.assert_allclose(w.sum(), 1.0)
         boltzmann = np.exp(-(costs - costs.min()) / eta)
         np.testing.assert_allclose(w, boltzmann / boltzmann.sum(), rtol=1e-9)
     w, eta = reps_weights([1.0, 2.0, 3.0], 5.0)  # ε >= log 3: greedy
     np.testing.assert_array_equal(w, [1.0, 0.0, 0.0])
     assert eta == 0.0
+
+
+def random_costs(rng, k):
+    """Costs of many shapes: smooth, heavy-tailed, tied, tiny or huge spans and offsets."""
+    kind = rng.integers(5)
+    if kind == 0:
+        c = rng.lognormal(sigma=rng.uniform(0.1, 3.0), size=k)
+    elif kind == 1:
+        c = rng.standard_cauchy(size=k)
+    elif kind == 2:
+        c = rng.integers(0, 4, size=k).astype(float)  # ties, at the minimum too
+    elif kind == 3:
+        c = rng.exponential(size=k)
+        c[rng.integers(k)] = c.max() * 1e3  # one outlier
+    else:
+        c = rng.uniform(size=k)
+    return c * 10 ** rng.uniform(-6, 6) + rng.uniform(-1e3, 1e3)
+
+
+def test_reps_weights_never_exceed_the_kl_bound():
+    # a property over 2000 random cost vectors and ε log-uniform in [1e-12, 1]: the
+    # computed KL is <= ε, with no slack, and where the bound binds it is nearly active
+    rng = np.random.default_rng(2024)
+    for _ in range(2000):
+        k = int(rng.integers(2, 201))
+        costs = random_costs(rng, k)
+        epsilon = 10 ** rng.uniform(-12, 0)
+        w, eta = reps_weights(costs, epsilon)
+        kl = kl_to_uniform(w)
+        assert kl <= epsilon, (k, epsilon, kl)
+        assert w.sum() == pytest.approx(1.0, abs=k * U * 4)
+        if 0 < eta < math.inf and eta > 1e-12 * np.ptp(costs):  # the bisection's answer
+            assert kl >= epsilon * (1 - reps_active_tolerance(w, costs, eta, kl)), (k, epsilon)
+    # below any bracket: uniform weights, KL 0
+    w, eta = reps_weights([0.0, 1.0, 2.0], 1e-300)
+    assert kl_to_uniform(w) <= 1e-300
 
 
 # -- bad input -------------------------------------------------------------------------------

@@ -13,10 +13,30 @@ the dual (c_i = J_i − min J >= 0; the constant min J is dropped)::
 
     g(η) = η ε + η log( (1/K) Σ_i exp(−c_i / η) ),      g′(η) = ε − KL(w_η ‖ q),
 
-so at the minimiser KL(w ‖ q) = ε. g is convex; it is minimised in log η by bounded
-Brent (``scipy.optimize.minimize_scalar``, xatol 1e-10) on the costs scaled to [0, 1],
-between η̃ = 1e-12 and η̃ = 2/ε (where KL <= 1/η̃ < ε). When ε >= log(K / #argmin J),
-the KL of the greedy weights, the bound does not bind and the weights are greedy.
+so at the minimiser KL(w ‖ q) = ε. g is convex, and its minimiser is found from the
+sign of g′ alone: on the costs scaled to [0, 1], bisection in log η̃ keeps a bracket
+η̃_lo < η̃_hi with KL(w_η̃_lo ‖ q) > ε >= KL(w_η̃_hi ‖ q), from [1e-12, 2/ε] (at η̃ = 2/ε,
+KL <= 1/η̃ = ε/2) until log(η̃_hi / η̃_lo) <= 1e-10, and returns the weights at η̃_hi. The
+KL is computed from those very weights (not from values of g, which near its flat
+minimum carry the round-off of η log Σ exp), as a sum of nonnegative terms::
+
+    KL(w ‖ q) = (1/K) Σ_i φ(K w_i),      φ(t) = t log t − t + 1 >= 0
+
+(φ(t) = t log1p(t − 1) − (t − 1) where |t − 1| <= 1/2; the sum is KL(w/Σw ‖ q) to second
+order in Σw − 1, and 0 for equal weights). Hence:
+
+- the weights meet KL(w ‖ q) <= ε exactly as computed, for every ε > 0 (were round-off
+  ever to put the bracket's upper end above ε, the weights would be uniform, KL 0);
+- the bound is nearly active: KL decreases along log η with slope
+  s = Var_w(J) / (η² KL), and KL(w_η̃_lo ‖ q) > ε, so KL(w ‖ q) >= ε (1 − s·1e-10) up to
+  the round-off of the two KL values; η is the smallest temperature that meets the
+  bound (the largest improvement) to within a factor e^{1e-10}.
+
+The bracket's lower end is the one other stop: if the KL there is <= ε already (costs
+within ~1e-9 of the span of their minimum), its weights are returned. When
+ε >= log(K / #argmin J), the KL of the greedy weights (as computed), the bound does not
+bind and the weights are greedy.
+
 The new Gaussian is the weighted maximum-likelihood fit::
 
     μ' = Σ_i w_i θ_i,      Σ' = Σ_i w_i (θ_i − μ')(θ_i − μ')ᵀ / (1 − Σ_i w_i²)
@@ -38,8 +58,7 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize_scalar
-from scipy.special import logsumexp
+from scipy.special import xlogy
 
 from fepg.sde import SeedLike
 from fepg.sde.checks import finite_array, positive
@@ -48,12 +67,27 @@ from ._ask_tell import GaussianSearch, min_std_bound, told
 
 __all__ = ["EpisodicREPS", "reps_weights"]
 
-_ETA_MIN = 1e-12
+_ETA_MIN = 1e-12  # the bracket of η̃ (costs scaled to [0, 1]): [_ETA_MIN, 2/ε]
+_LOG_ETA_TOL = 1e-10  # the bisection stops when log(η̃_hi / η̃_lo) <= this
 
 
 def _kl_to_uniform(w: NDArray[np.float64]) -> float:
-    nz = w > 0
-    return float(np.sum(w[nz] * np.log(w.size * w[nz])))
+    """KL(w ‖ uniform) = Σ_i φ(K w_i) / K, φ(t) = t log t − t + 1 (module docstring)."""
+    if np.all(w == w[0]):
+        return 0.0  # equal weights are the uniform distribution
+    t = w.size * w
+    r = t - 1.0
+    near = np.abs(r) <= 0.5  # t log1p(r) − r: no loss to cancellation in t log t − t
+    phi = np.empty_like(t)
+    phi[near] = t[near] * np.log1p(r[near]) - r[near]
+    phi[~near] = xlogy(t[~near], t[~near]) - r[~near]
+    return float(np.sum(np.maximum(phi, 0.0)) / w.size)
+
+
+def _boltzmann(x: NDArray[np.float64], eta: float) -> NDArray[np.float64]:
+    """w ∝ exp(−x/η̃), x >= 0 with min x = 0 (so the largest term is exactly 1)."""
+    e = np.exp(-x / eta)
+    return e / e.sum()
 
 
 def reps_weights(costs: ArrayLike, epsilon: float) -> tuple[NDArray[np.float64], float]:
@@ -69,38 +103,45 @@ def reps_weights(costs: ArrayLike, epsilon: float) -> tuple[NDArray[np.float64],
     Returns
     -------
     weights : ndarray, shape (K,)
-        Summing to 1; uniform when all costs are equal, greedy when the bound does not
-        bind (ε >= log(K / #argmin J)).
+        Summing to 1, with KL(w ‖ uniform) <= ε as computed (module docstring); uniform
+        when all costs are equal, greedy when the bound does not bind (ε >= log(K /
+        #argmin J)).
     eta : float
-        The temperature η in cost units (inf for equal costs, 0 for greedy weights).
+        The temperature η in cost units (inf for uniform weights, 0 for greedy weights).
     """
     c = finite_array(costs, "costs")
     if c.ndim != 1 or c.size < 1:
         raise ValueError(f"costs must have shape (K,) with K >= 1, got shape {c.shape}")
     eps = positive(epsilon, "epsilon")
     k = c.size
+    uniform = np.full(k, 1.0 / k)
     span = float(c.max() - c.min())
     if span == 0:
-        return np.full(k, 1.0 / k), math.inf
+        return uniform, math.inf
     x = (c - c.min()) / span
     best = x == 0
-    if eps >= math.log(k / best.sum()):
-        return best / best.sum(), 0.0
-
-    def dual(log_eta: float) -> float:
-        eta = math.exp(log_eta)
-        return eta * eps + eta * (logsumexp(-x / eta) - math.log(k))
-
-    res = minimize_scalar(
-        dual,
-        bounds=(math.log(_ETA_MIN), math.log(2.0 / eps)),
-        method="bounded",
-        options={"xatol": 1e-10},
-    )
-    eta = math.exp(res.x)
-    logw = -x / eta
-    w = np.exp(logw - logsumexp(logw))
-    return w, eta * span
+    greedy = best / best.sum()
+    if _kl_to_uniform(greedy) <= eps:
+        return greedy, 0.0
+    # bisection on the sign of g′(η̃) = ε − KL(w_η̃ ‖ q) in log η̃, keeping
+    # KL(w_lo) > ε >= KL(w_hi) as computed; the weights returned are w_hi themselves
+    lo, hi = math.log(_ETA_MIN), math.log(2.0 / eps)
+    w_hi = _boltzmann(x, math.exp(hi))
+    if _kl_to_uniform(w_hi) > eps:  # only by round-off when ε is below ~1e-30
+        return uniform, math.inf
+    w_lo = _boltzmann(x, _ETA_MIN)
+    if _kl_to_uniform(w_lo) <= eps:  # near-ties at the minimum: the bracket's end
+        return w_lo, _ETA_MIN * span
+    while hi - lo > _LOG_ETA_TOL:
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        w = _boltzmann(x, math.exp(mid))
+        if _kl_to_uniform(w) > eps:
+            lo = mid
+        else:
+            hi, w_hi = mid, w
+    return w_hi, math.exp(hi) * span
 
 
 class EpisodicREPS(GaussianSearch):
