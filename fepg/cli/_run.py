@@ -1,7 +1,8 @@
 """``fepg run TASK``: train one method on one task, write its curve, trajectories, history, θ.
 
 The loop is the task's and method's (:mod:`fepg.cli._tasks`); what is written is the same
-for every one: ``curve.png``, ``trajectories.png`` (θ₀ against the learned θ),
+for every one: ``curve.png`` (:func:`fepg.plot.plot_metric_curve`), ``trajectories.png`` (θ₀
+against the learned θ, drawn by the :mod:`fepg.plot` function of the task's kind),
 ``history.json`` (the configuration and every per-update record but wall times, so the same
 seed gives the same file), ``history.csv`` and ``theta.npz`` (``theta0`` and ``theta``,
 through :func:`fepg.sde.files.write_npz`, no pickle). ``--resume`` continues the
@@ -20,8 +21,9 @@ import argparse
 import itertools
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from pathlib import Path
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -51,9 +53,11 @@ class Outcome:
     initial_metric, final_metric : float
         The metric at θ₀ and at θ.
     curve : tuple
-        ``(x (M,), y (M,), x label, y label, log y)`` of the learning curve.
+        ``(x (M,), y (M,), x label, y label, log y)`` of the learning curve
+        (:func:`fepg.plot.plot_metric_curve`).
     trajectories : callable
-        ``trajectories(fig)`` draws θ₀ against θ.
+        ``trajectories() -> Figure``: θ₀ against θ, in a new figure (a :mod:`fepg.plot`
+        function with its data).
     used : int
         The experience spent, in the recipe's unit.
     """
@@ -65,7 +69,7 @@ class Outcome:
     initial_metric: float
     final_metric: float
     curve: tuple
-    trajectories: Any
+    trajectories: Callable[[], Any]
     used: int
 
 
@@ -146,21 +150,10 @@ class _CountingFeatures:
 
 
 def _primitive_outcome(task, theta0, result, history, used):
-    y = task.primitive.y_index.start
+    from fepg.plot import plot_primitive_rollouts
+
     metrics = np.array([task.noiseless_metric(th) for th in result.thetas])
     x = np.concatenate([[0.0], history["rollouts"]])
-
-    def draw(fig):
-        ax = fig.add_subplot(1, 1, 1)
-        for th, style, label in ((theta0, "k:", "θ₀"), (result.theta, "C0", "learned θ")):
-            ax.plot(task.t, task.noiseless_paths(th).x[0, :, y], style, label=label)
-        if task.name.startswith("via"):
-            ax.plot([0.3], [0.2], "rx", ms=10, mew=2, label="via point p*")
-        else:
-            ax.plot(task.t, np.cos(2 * np.pi * task.t), "C3--", lw=1, label="cos(ωt)")
-        ax.set(xlabel="t [s]", ylabel="y", title=f"{task.name}: noiseless rollouts")
-        ax.legend(fontsize=8)
-
     name = "|y(t*) - p*|" if task.name.startswith("via") else "RMS error, last period"
     return Outcome(
         history,
@@ -170,7 +163,7 @@ def _primitive_outcome(task, theta0, result, history, used):
         float(metrics[0]),
         float(metrics[-1]),
         (x, metrics, "rollouts (every one counted)", f"noiseless {name}", True),
-        draw,
+        partial(plot_primitive_rollouts, task, np.asarray(theta0), result.theta),
         used,
     )
 
@@ -217,6 +210,7 @@ def _run_family(task_name, recipe, budget, seed, out, resume, bar):
     """A harness method (CHOSEN setting) through fepg.train.optimize."""
     from fepg.harness import DECAY, EPISODE, METHODS, K, make_task
     from fepg.harness import theta0 as start
+    from fepg.plot import plot_tracking_laps
     from fepg.train import FixedStep, GradientDescent, LineSearch, optimize
 
     spec = METHODS[recipe.harness]
@@ -247,7 +241,6 @@ def _run_family(task_name, recipe, budget, seed, out, resume, bar):
         return _primitive_outcome(task, theta0, result, history, used)
     metrics = np.array([task.noiseless_metric(th) for th in result.thetas])
     base = task.task
-    thetas = (base.theta0, task.theta(result.theta))
     return Outcome(
         history,
         np.asarray(theta0),
@@ -262,29 +255,20 @@ def _run_family(task_name, recipe, budget, seed, out, resume, bar):
             "noiseless tracking cost per step",
             True,
         ),
-        _tracking_draw(base, thetas, base.lap_steps, seed),
+        partial(
+            plot_tracking_laps,
+            base,
+            base.theta0,
+            task.theta(result.theta),
+            n_steps=base.lap_steps,
+            seed=seed,
+        ),
         used,
     )
 
 
-def _tracking_draw(task, thetas, n_steps, seed):
-    def draw(fig):
-        ref = task.targets(n_steps)
-        t = task.dt * np.arange(n_steps + 1)
-        names = getattr(task.system, "state_names", None) or [f"s{i}" for i in range(2)]
-        for i in range(2):
-            ax = fig.add_subplot(1, 2, i + 1)
-            ax.plot(t, ref[:, i], "k--", lw=1, label="reference")
-            for th, color, label in ((thetas[0], "C3", "θ₀ (PD)"), (thetas[1], "C0", "learned θ")):
-                traj = task.rollout(th, n_steps, seed=seed)
-                ax.plot(t, traj.states[:, i], color=color, lw=1, label=label)
-            ax.set(xlabel="t [s]", ylabel=names[i], title=f"{task.name}: one lap, same noise")
-            ax.legend(fontsize=8)
-
-    return draw
-
-
 def _run_online(task_name, slug, recipe, n_steps, seed, out, resume, bar):
+    from fepg.plot import plot_tracking_laps
     from fepg.tasks import arm_tracking, car_tracking
     from fepg.train import run_online
 
@@ -318,12 +302,13 @@ def _run_online(task_name, slug, recipe, n_steps, seed, out, resume, bar):
         float(pd[-lap:].mean()),
         float(result.tracking[-lap:].mean()),
         (x, y, "steps (one trajectory)", "tracking cost eᵀQe, mean per 100 steps", True),
-        _tracking_draw(task, (task.theta0, result.theta), lap, seed),
+        partial(plot_tracking_laps, task, task.theta0, result.theta, n_steps=lap, seed=seed),
         n_steps,
     )
 
 
 def _run_jump(recipe, n_trials, seed, out, resume, bar):
+    from fepg.plot import plot_jump_shifts
     from fepg.tasks import jump_task
     from fepg.train import learn_jump
 
@@ -343,31 +328,6 @@ def _run_jump(recipe, n_trials, seed, out, resume, bar):
     every = max(1, n_trials // 20)
     marks = np.arange(0, n_trials + 1, every)
     rates = np.array([task.success_rate(result.thetas[i], seed=2) for i in marks])
-    toy, shown = task.toy, task.test_states[:200]
-
-    def draw(fig):
-        band = toy.success_band(shown)
-        ax = fig.add_subplot(1, 1, 1)
-        order = np.argsort(band.mean(1))
-        idx = np.arange(shown.shape[0])
-        ax.fill_between(
-            idx,
-            100 * band[order, 0],
-            100 * band[order, 1],
-            color="C2",
-            alpha=0.3,
-            label="shifts that land (noise-free)",
-        )
-        phi = toy.features(shown)[order]
-        ax.plot(idx, 100 * phi @ task.theta0, "C3.", ms=3, label="θ₀")
-        ax.plot(idx, 100 * phi @ result.theta, "C0.", ms=3, label="learned θ")
-        ax.set(
-            xlabel="test state (sorted)",
-            ylabel="weight shift u [cm]",
-            title="jump: commanded shifts on 200 unseen states",
-        )
-        ax.legend(fontsize=8)
-
     return Outcome(
         history,
         task.theta0,
@@ -376,13 +336,14 @@ def _run_jump(recipe, n_trials, seed, out, resume, bar):
         1 - float(rates[0]),
         1 - float(rates[-1]),
         (marks.astype(float), 1 - rates, "training trials", "failure rate on unseen states", False),
-        draw,
+        partial(plot_jump_shifts, task, task.theta0, result.theta, n_states=200),
         n_trials,
     )
 
 
 def _run_lq(recipe, budget, seed, out, resume, bar):
     from fepg.gradients import FreeEnergy, LikelihoodRatio
+    from fepg.plot import plot_lq_rollouts
     from fepg.tasks import linear_quadratic_task
     from fepg.train import FixedStep, GradientDescent, optimize
 
@@ -407,19 +368,6 @@ def _run_lq(recipe, budget, seed, out, resume, bar):
     k_star = lq.optimal_gain()
     gains = result.thetas[:, 0]
     error = np.abs(gains - k_star) / abs(k_star)
-
-    def draw(fig):
-        ax = fig.add_subplot(1, 1, 1)
-        for k, color, label in ((gains[0], "C3", "k₀"), (gains[-1], "C0", "learned k")):
-            states = lq.simulate(k, 200, seed).states
-            lo, mid, hi = np.percentile(states, [10, 50, 90], axis=0)
-            ax.plot(mid, color=color, label=f"{label} = {k:.3f}: median")
-            ax.fill_between(np.arange(mid.size), lo, hi, color=color, alpha=0.2, lw=0)
-        ax.set(
-            xlabel="step", ylabel="state s_t", title=f"LQ: 200 rollouts, 10–90% (k* = {k_star:.3f})"
-        )
-        ax.legend(fontsize=8)
-
     used = int(history["rollouts"][-1]) if len(history["rollouts"]) else 0
     return Outcome(
         history,
@@ -429,7 +377,9 @@ def _run_lq(recipe, budget, seed, out, resume, bar):
         float(error[0]),
         float(error[-1]),
         (np.concatenate([[0.0], history["rollouts"]]), error, "rollouts", "|k − k*| / |k*|", True),
-        draw,
+        partial(
+            plot_lq_rollouts, lq, result.thetas[0], result.thetas[-1], n_rollouts=200, seed=seed
+        ),
         used,
     )
 
@@ -559,34 +509,6 @@ def check(args: argparse.Namespace) -> None:
             )
 
 
-def _plot_curve(outcome: Outcome, title: str, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    x, y, xlabel, ylabel, log = outcome.curve
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    ax.plot(x, y, "o-", ms=3)
-    if log and np.all(np.asarray(y)[np.isfinite(y)] > 0):
-        ax.set_yscale("log")
-    ax.set(xlabel=xlabel, ylabel=ylabel, title=title)
-    fig.tight_layout()
-    save_figure(fig, path)
-
-
-def _plot_trajectories(outcome: Outcome, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(10, 4.2))
-    outcome.trajectories(fig)
-    fig.tight_layout()
-    save_figure(fig, path)
-
-
 def run_command(args: argparse.Namespace) -> int:
     """Run ``fepg run`` with parsed arguments: train, write the outputs, print a summary.
 
@@ -599,7 +521,10 @@ def run_command(args: argparse.Namespace) -> int:
     int
         0.
     """
+    import matplotlib
+
     from fepg.harness import make_executor
+    from fepg.plot import plot_metric_curve
 
     check(args)
     # an --out given was made and checked by argparse; the default folder is made here,
@@ -614,8 +539,11 @@ def run_command(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - tic
     out = args.out
     title = f"fepg run {args.task} --method {args.method} --seed {args.seed}"
-    _plot_curve(outcome, title, out / "curve.png")
-    _plot_trajectories(outcome, out / "trajectories.png")
+    matplotlib.use("Agg")  # headless: fepg.plot never chooses a backend
+    x, y, xlabel, ylabel, log = outcome.curve
+    curve = plot_metric_curve(x, y, xlabel=xlabel, ylabel=ylabel, title=title, log=log)
+    save_figure(curve, out / "curve.png")
+    save_figure(outcome.trajectories(), out / "trajectories.png")
     columns = {k: np.asarray(v) for k, v in outcome.history.items()}
     record = {
         "task": args.task,

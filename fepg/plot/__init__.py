@@ -1,5 +1,6 @@
-"""Matplotlib helpers: movement primitives (rollouts, basis, demonstration fits) and PGSD
-(sign-matrix validation, learning curves).
+"""Matplotlib helpers: movement primitives (rollouts, basis, demonstration fits), PGSD
+(sign-matrix validation, learning curves) and one learning run (its learning curve, and
+θ₀ against the learned θ on each kind of task, as ``fepg run`` draws them).
 
 Every helper draws into axes it is given (or into a new figure), returns the
 figure or the axes, and never calls ``plt.show`` nor chooses a backend: call
@@ -14,13 +15,25 @@ figure or the axes, and never calls ``plt.show`` nor chooses a backend: call
 >>> fig.savefig("rollouts.png")  # doctest: +SKIP
 """
 
+from ._learning import (
+    plot_jump_shifts,
+    plot_lq_rollouts,
+    plot_metric_curve,
+    plot_primitive_rollouts,
+    plot_tracking_laps,
+)
 from ._pgsd import plot_learning_curves, plot_sign_validation
 from ._primitives import plot_basis, plot_demo_fit, plot_trajectories
 
 __all__ = [
     "plot_basis",
     "plot_demo_fit",
+    "plot_jump_shifts",
     "plot_learning_curves",
+    "plot_lq_rollouts",
+    "plot_metric_curve",
+    "plot_primitive_rollouts",
     "plot_sign_validation",
+    "plot_tracking_laps",
     "plot_trajectories",
 ]
