@@ -50,7 +50,11 @@ from fepg.systems import (
 from fepg.tasks import (
     ARM_SIGN_MATRIX,
     ARM_STATE_WEIGHTS,
+    NoiselessCosts,
+    NoisyRollouts,
+    ParameterRollouts,
     PrimitiveTask,
+    StepRollouts,
     TrackingTask,
     jump_task,
     rhythmic_task,
@@ -122,6 +126,19 @@ class ShrinkingStep:
     def update(self, state, theta, gradient, cost_at_theta, evaluate):
         return theta[:3], state, 0.0, None
 
+    def search(self, state, theta, gradient, cost_at_theta):
+        return self.update(state, theta, gradient, cost_at_theta, None)
+        yield  # a generator that asks for no evaluation (as FixedStep.search)
+
+
+class StringCosts:
+    """A task whose costs are words: its ``costs`` returns strings."""
+
+    requests = (ParameterRollouts,)
+
+    def costs(self, thetas, seed):
+        return ["cheap"] * len(thetas)
+
 
 def wrong_gradient(cost, score, cost_grad):
     """An estimator whose gradient has 3 entries for a θ of 10."""
@@ -165,7 +182,7 @@ def checkpoint_file(tmp):
 
 
 def checkpoint_of_another_task(tmp):
-    train(FreeEnergy(), via_point_task(n_rollouts=2), np.zeros(10), n_updates=1,
+    train(FreeEnergy(), via_point_task(n_rollouts=2), np.zeros(10), max_rollouts=2, seed=0,
           checkpoint=tmp / "ck", step=FixedStep(0.0))  # fmt: skip
     return tmp / "ck"
 
@@ -588,6 +605,36 @@ CASES = [
         id="tasks-jump-seed",
     ),
     pytest.param(
+        lambda tmp: ParameterRollouts(np.zeros(3)),
+        ValueError,
+        r"thetas must have shape \(K, P\), K, P >= 1, got shape \(3,\)",
+        id="tasks-parameter-rollouts-1d",
+    ),
+    pytest.param(
+        lambda tmp: StepRollouts(np.zeros((2, 3))),
+        ValueError,
+        r"thetas must have shape \(K, N, P\), all >= 1, got shape \(2, 3\)",
+        id="tasks-step-rollouts-2d",
+    ),
+    pytest.param(
+        lambda tmp: NoisyRollouts(np.zeros(3), 0),
+        ValueError,
+        r"n_rollouts must be an int >= 1, got 0",
+        id="tasks-noisy-rollouts-zero",
+    ),
+    pytest.param(
+        lambda tmp: NoiselessCosts(np.array([[0.0, np.nan]])),
+        ValueError,
+        r"thetas contains NaN or inf",
+        id="tasks-noiseless-costs-nan",
+    ),
+    pytest.param(
+        lambda tmp: ParameterRollouts(np.zeros((2, 3))).answer_from(StringCosts(), None),
+        TypeError,
+        r"StringCosts\.costs must return real numbers of shape \(2,\), got list",
+        id="tasks-answer-from-strings",
+    ),
+    pytest.param(
         lambda tmp: tracking_task_with(FewRowsFeatures()),
         ValueError,
         r"features \(of K = 2 states\) must return an array of shape \(2, 7\), got shape "
@@ -606,11 +653,11 @@ CASES = [
             FreeEnergy(),
             via_point_task(n_rollouts=2),
             np.zeros(10),
-            n_updates=1,
+            max_rollouts=2,
             step=ShrinkingStep(),
         ),
         ValueError,
-        r"step\.update returned theta of shape \(3,\); theta has shape \(10,\)",
+        r"the step rule returned theta of shape \(3,\); theta has shape \(10,\)",
         id="train-step-rule-shrinks-theta",
     ),
     pytest.param(
@@ -618,7 +665,7 @@ CASES = [
             wrong_gradient,
             via_point_task(n_rollouts=2),
             np.zeros(10),
-            n_updates=1,
+            max_rollouts=2,
             step=FixedStep(0.1),
         ),
         ValueError,
@@ -627,13 +674,13 @@ CASES = [
         id="train-estimator-gradient-shape",
     ),
     pytest.param(
-        lambda tmp: train(FreeEnergy(), "via point", np.zeros(10), n_updates=1),
+        lambda tmp: train(FreeEnergy(), "via point", np.zeros(10), max_rollouts=2, n_rollouts=2),
         TypeError,
-        r"task must be a RolloutTask",
+        r"str declares no requests: a task has a class attribute requests",
         id="train-task-not-a-task",
     ),
     pytest.param(
-        lambda tmp: train(FreeEnergy(), via_point_task(), np.zeros(10), n_updates=1, callback=3),
+        lambda tmp: train(FreeEnergy(), via_point_task(), np.zeros(10), max_rollouts=2, callback=3),
         TypeError,
         r"callback must be callable",
         id="train-callback",
@@ -649,7 +696,8 @@ CASES = [
             FreeEnergy(),
             via_point_task(),
             np.zeros(10),
-            n_updates=1,
+            max_rollouts=2,
+            seed=0,
             checkpoint=tmp / "missing" / "ck",
         ),
         FileNotFoundError,
@@ -661,7 +709,8 @@ CASES = [
             FreeEnergy(),
             via_point_task(p_star=0.5, n_rollouts=2),
             np.zeros(10),
-            n_updates=2,
+            max_rollouts=4,
+            seed=0,
             checkpoint=checkpoint_of_another_task(tmp),
             step=FixedStep(0.0),
         ),
@@ -705,7 +754,12 @@ CASES = [
     ),
     pytest.param(
         lambda tmp: train(
-            FreeEnergy(), via_point_task(), np.zeros(10), n_updates=1, checkpoint=paths_file(tmp)
+            FreeEnergy(),
+            via_point_task(),
+            np.zeros(10),
+            max_rollouts=2,
+            seed=0,
+            checkpoint=paths_file(tmp),
         ),
         FileFormatError,
         r"run\.npz holds 'fepg/paths/1'; expected 'fepg/checkpoint/1'",
@@ -754,7 +808,8 @@ CASES = [
             FreeEnergy(),
             via_point_task(),
             np.zeros(10),
-            n_updates=1,
+            max_rollouts=2,
+            seed=0,
             checkpoint=checkpoint_file(tmp),
         ),
         FileFormatError,

@@ -21,18 +21,17 @@ import pytest
 from scipy.special import xlogy
 
 from fepg.gradients import PGPE
-from fepg.tasks import linear_quadratic_task
+from fepg.tasks import ParameterRollouts, StepCosts, StepRollouts, linear_quadratic_task
 from fepg.train import (
     CEM,
     CMAES,
     PI2,
     PIBB,
-    AskTell,
     EpisodicREPS,
+    Method,
     ParameterGradient,
     PoWER,
     optimize,
-    optimize_steps,
     pi2_weights,
     pibb_weights,
     reps_weights,
@@ -74,6 +73,21 @@ def needs_cma(name: str) -> None:
         pytest.importorskip("cma")
 
 
+def tell_samples(method, thetas, costs):
+    """Tell ``method`` the costs of samples chosen by the test, not drawn by its ask().
+
+    The protocol accepts only the request of the last ask(); the exact-limit tests need
+    samples of their own (mirrored about μ, or shared by two methods), so the pending ask
+    is replaced by a request of the chosen thetas (``_pending``, the private bookkeeping of
+    fepg.train's MethodBase) before the public tell, which checks and uses it as it would
+    a drawn request.
+    """
+    method.ask()
+    request = ParameterRollouts(np.asarray(thetas, dtype=float))
+    method._pending = request
+    return method.tell(request, costs)
+
+
 @pytest.mark.parametrize("name", list(METHODS))
 def test_reaches_the_optimal_gain_on_nine_of_ten_seeds(name):
     needs_cma(name)
@@ -104,12 +118,17 @@ def test_the_same_seeds_give_the_same_history(name):
 def test_is_an_ask_tell_method(name):
     needs_cma(name)
     method = METHODS[name][0](0)
-    assert isinstance(method, AskTell)
-    thetas = method.ask()
-    assert thetas.shape == (method.n_rollouts, 1)
-    info = method.tell(thetas, TASK.costs(thetas, 0))
+    assert isinstance(method, Method)
+    assert tuple(method.asks) == (ParameterRollouts,)
+    request = method.ask()
+    assert isinstance(request, ParameterRollouts)
+    assert method.ask() is request  # asking again before the tell draws nothing new
+    assert request.thetas.shape == (method.n_rollouts, 1)
+    assert request.n_rollouts == method.n_rollouts
+    info = method.tell(request, TASK.costs(request.thetas, 0))
     assert all(isinstance(v, float) for v in info.values())
     assert method.mean.shape == (1,)
+    assert method.stop() is None
 
 
 def test_optimize_records_the_history():
@@ -128,7 +147,10 @@ def test_optimize_records_the_history():
 
 
 def test_optimize_mean_cost_is_the_batch_mean():
+    thetas = np.array([[-1.0], [-1.2], [-1.4], [-0.8]])
+
     class Recorder:
+        asks = (ParameterRollouts,)
         n_rollouts = 4
         mean = np.array([-1.0])
 
@@ -136,18 +158,28 @@ def test_optimize_mean_cost_is_the_batch_mean():
             self.told = []
 
         def ask(self):
-            return np.array([[-1.0], [-1.2], [-1.4], [-0.8]])
+            return ParameterRollouts(thetas)
 
-        def tell(self, thetas, costs):
+        def tell(self, request, costs):
             self.told.append(np.array(costs))
             return {}
 
+        def stop(self):
+            return None
+
+        def state(self):
+            return {}
+
+        def load_state(self, state):
+            pass
+
     rec = Recorder()
     result = optimize(rec, TASK, max_rollouts=8, seed=5)
+    assert len(rec.told) == 2
     np.testing.assert_allclose(result.history["mean_cost"], [c.mean() for c in rec.told])
     root = np.random.SeedSequence(5)
     first = np.random.SeedSequence(root.entropy, spawn_key=(0,))
-    np.testing.assert_array_equal(rec.told[0], TASK.costs(rec.ask(), first))
+    np.testing.assert_array_equal(rec.told[0], TASK.costs(thetas, first))
 
 
 def test_parameter_gradient_reports_its_step():
@@ -171,17 +203,17 @@ def test_cem_with_elite_fraction_one_keeps_a_symmetric_mean(covariance):
     mu = np.array([0.7, -1.3])
     cem = CEM(mu, 0.5, n_rollouts=10, elite_fraction=1.0, covariance=covariance, seed=0)
     thetas = symmetric_samples(mu, 0.5, 5)
-    cem.tell(thetas, np.random.default_rng(2).standard_normal(10))
+    tell_samples(cem, thetas, np.random.default_rng(2).standard_normal(10))
     np.testing.assert_allclose(cem.mean, thetas.mean(0), rtol=0, atol=0)
     np.testing.assert_allclose(cem.mean, mu, rtol=0, atol=1e-15)
 
 
 def test_pibb_at_zero_temperature_returns_the_best_sample():
     pibb = PIBB([0.0, 0.0], 1.0, n_rollouts=6, eliteness=math.inf, seed=0)
-    thetas = pibb.ask()
+    request = pibb.ask()
     costs = np.array([3.0, 1.0, 2.0, 5.0, 4.0, 6.0])
-    pibb.tell(thetas, costs)
-    np.testing.assert_array_equal(pibb.mean, thetas[1])
+    pibb.tell(request, costs)
+    np.testing.assert_array_equal(pibb.mean, request.thetas[1])
     np.testing.assert_array_equal(pibb_weights(costs, math.inf), np.eye(6)[1])
     # the limit: h = 1e3 gives the best sample to within exp(−h / 5)
     np.testing.assert_allclose(pibb_weights(costs, 1e3), np.eye(6)[1], atol=1e-80)
@@ -239,7 +271,7 @@ def test_reps_with_a_vanishing_bound_does_not_move(epsilon):
     reps = EpisodicREPS(mu, 0.3, n_rollouts=20, epsilon=epsilon, seed=0)
     thetas = symmetric_samples(mu, 0.3, 10)
     costs = np.random.default_rng(4).exponential(size=20)
-    info = reps.tell(thetas, costs)
+    info = tell_samples(reps, thetas, costs)
     assert info["kl"] <= epsilon  # exactly: the bisection keeps the computed KL <= ε
     w, eta = reps_weights(costs, epsilon)
     assert kl_to_uniform(w) == info["kl"] and eta == info["eta"]
@@ -368,18 +400,32 @@ def test_cma_draws_leave_the_global_numpy_state_alone():
     pytest.importorskip("cma")
     before = np.random.get_state()[1].copy()  # noqa: NPY002 (the legacy global state)
     es = CMAES([0.0, 1.0], 0.5, seed=1)
-    thetas = es.ask()
-    es.tell(thetas, (thetas**2).sum(1))
+    request = es.ask()
+    es.tell(request, (request.thetas**2).sum(1))
     np.testing.assert_array_equal(np.random.get_state()[1], before)  # noqa: NPY002
-    np.testing.assert_array_equal(thetas, CMAES([0.0, 1.0], 0.5, seed=1).ask())
+    np.testing.assert_array_equal(request.thetas, CMAES([0.0, 1.0], 0.5, seed=1).ask().thetas)
 
 
 def test_tell_checks_its_arrays():
-    cem = CEM([0.0], 1.0, n_rollouts=4, seed=0)
+    # a request of 3 rows told to a method of K = 4 (the method checks its request too)
     with pytest.raises(ValueError, match="thetas"):
-        cem.tell(np.zeros((3, 1)), np.zeros(3))
+        tell_samples(CEM([0.0], 1.0, n_rollouts=4, seed=0), np.zeros((3, 1)), np.zeros(3))
+    cem = CEM([0.0], 1.0, n_rollouts=4, seed=0)
+    request = cem.ask()
     with pytest.raises(ValueError, match="costs"):
-        cem.tell(np.zeros((4, 1)), [0.0, 1.0, np.nan, 2.0])
+        cem.tell(request, [0.0, 1.0, np.nan, 2.0])
+    with pytest.raises(ValueError, match="costs"):
+        cem.tell(request, np.zeros(3))
+    # the ask/tell protocol: each ask told once, with its own request
+    once = r"tell\(request, answer\) .*each ask\(\) is told exactly once"
+    with pytest.raises(RuntimeError, match=once):
+        cem.tell(ParameterRollouts(request.thetas.copy()), np.zeros(4))  # another request
+    assert cem.ask() is request  # the refused tells left the ask pending
+    cem.tell(request, np.zeros(4))
+    with pytest.raises(RuntimeError, match=once):
+        cem.tell(request, np.zeros(4))  # a second tell
+    with pytest.raises(RuntimeError, match=once):
+        CEM([0.0], 1.0, n_rollouts=4, seed=0).tell(request, np.zeros(4))  # no ask
     with pytest.raises(TypeError, match="method"):
         optimize(object(), TASK, max_rollouts=10)
     with pytest.raises(ValueError, match="max_rollouts"):
@@ -416,7 +462,7 @@ def test_power_reaches_the_optimal_gain_on_nine_of_ten_seeds():
 
 
 def test_power_is_a_reproducible_ask_tell_method():
-    assert isinstance(make_power(0), AskTell)
+    assert isinstance(make_power(0), Method)
     a, b = (optimize(make_power(3), TASK, max_rollouts=600, seed=7) for _ in range(2))
     np.testing.assert_array_equal(a.thetas, b.thetas)
     np.testing.assert_array_equal(a.history["pool"], [100, 200, 300, 400, 500, 500])
@@ -427,9 +473,9 @@ def test_power_is_a_reproducible_ask_tell_method():
 def test_power_with_equal_costs_takes_the_mean_of_the_best():
     mu = np.array([0.7, -1.3])
     power = PoWER(mu, 0.5, n_rollouts=8, n_best=8, seed=0)
-    thetas = power.ask()
-    power.tell(thetas, np.full(8, 2.5))
-    np.testing.assert_allclose(power.mean, thetas.mean(0), rtol=0, atol=1e-15)
+    request = power.ask()
+    power.tell(request, np.full(8, 2.5))
+    np.testing.assert_allclose(power.mean, request.thetas.mean(0), rtol=0, atol=1e-15)
     np.testing.assert_array_equal(power.std, [0.5, 0.5])  # "fixed"
 
 
@@ -440,29 +486,30 @@ def test_power_greedy_limits_return_the_best_sample_of_the_pool():
         power.tell(first, [3.0, 0.5, 2.0, 4.0])
         second = power.ask()
         power.tell(second, [1.0, 0.9, 5.0, 0.6])  # none beats 0.5 of the first batch
-        np.testing.assert_allclose(power.mean, first[1], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(power.mean, first.thetas[1], rtol=0, atol=1e-15)
     short = PoWER([0.0, 0.0], 1.0, n_rollouts=4, n_best=1, memory=1, seed=1)
-    short.tell(first, [3.0, 0.5, 2.0, 4.0])
-    short.tell(second, [1.0, 0.9, 5.0, 0.6])  # memory 1: the first batch is forgotten
-    np.testing.assert_allclose(short.mean, second[3], rtol=0, atol=1e-15)
+    tell_samples(short, first.thetas, [3.0, 0.5, 2.0, 4.0])
+    tell_samples(short, second.thetas, [1.0, 0.9, 5.0, 0.6])  # memory 1: first forgotten
+    np.testing.assert_allclose(short.mean, second.thetas[3], rtol=0, atol=1e-15)
 
 
 def test_power_with_memory_one_is_the_pibb_mean_update():
     costs = np.random.default_rng(3).exponential(size=10)
     power = PoWER([0.2, -0.4], 0.7, n_rollouts=10, n_best=10, memory=1, seed=5)
     pibb = PIBB([0.2, -0.4], 0.7, n_rollouts=10, covariance_update="fixed", seed=5)
-    thetas = power.ask()
-    power.tell(thetas, costs)
-    pibb.tell(thetas, costs)
+    request = power.ask()
+    power.tell(request, costs)
+    tell_samples(pibb, request.thetas, costs)  # the same samples
     np.testing.assert_allclose(power.mean, pibb.mean, rtol=1e-14)
 
 
 def test_power_adapts_the_exploration_by_the_same_weights():
     mu = np.array([1.0, 2.0])
     power = PoWER(mu, 0.5, n_rollouts=6, n_best=4, std_update="adapt", min_std=0.2, seed=2)
-    thetas = power.ask()
+    request = power.ask()
+    thetas = request.thetas
     costs = np.array([5.0, 1.0, 3.0, 2.0, 6.0, 4.0])
-    power.tell(thetas, costs)
+    power.tell(request, costs)
     best = np.argsort(costs)[:4]
     w = pibb_weights(costs[best], 10.0)
     np.testing.assert_allclose(power.mean, w @ thetas[best], rtol=1e-14)
@@ -496,9 +543,10 @@ def test_power_refuses_bad_settings(kwargs, name):
 def test_pi2_with_equal_costs_steps_by_the_time_averaged_mean_noise():
     n = TASK.n_steps
     pi2 = PI2([0.3, -0.2], 0.5, n, n_rollouts=6, seed=0)
-    thetas = pi2.ask()
-    eps = thetas - np.array([0.3, -0.2])
-    pi2.tell(thetas, np.full((6, n), 1.25))
+    request = pi2.ask()
+    assert isinstance(request, StepRollouts) and request.thetas.shape == (6, n, 2)
+    eps = request.thetas - np.array([0.3, -0.2])
+    pi2.tell(request, StepCosts(np.full((6, n), 1.25)))  # no basis: no projection
     weights = np.arange(n, 0, -1.0)  # N − t
     expected = np.array([0.3, -0.2]) + weights @ eps.mean(0) / weights.sum()
     np.testing.assert_allclose(pi2.mean, expected, rtol=0, atol=1e-15)
@@ -521,14 +569,17 @@ def test_pi2_weights_are_the_normalised_exponential_of_the_cost_to_go():
 
 def test_lq_step_costs_are_the_rollouts_with_per_step_gains():
     gains = np.random.default_rng(1).normal(-1.5, 0.3, size=(4, TASK.n_steps, 1))
-    costs = TASK.step_costs(gains, 3)
-    np.testing.assert_array_equal(costs, TASK.simulate(gains[:, :, 0], 4, 3).step_costs)
+    answer = TASK.step_rollouts(gains, 3)
+    assert isinstance(answer, StepCosts) and answer.basis is None  # one gain: no projection
+    np.testing.assert_array_equal(answer.costs, TASK.simulate(gains[:, :, 0], 4, 3).step_costs)
     constant = np.full((4, TASK.n_steps, 1), -1.2)  # one gain per rollout: the usual rollouts
     np.testing.assert_allclose(
-        TASK.step_costs(constant, 3).sum(1), TASK.costs(np.full((4, 1), -1.2), 3), rtol=1e-14
+        TASK.step_rollouts(constant, 3).costs.sum(1),
+        TASK.costs(np.full((4, 1), -1.2), 3),
+        rtol=1e-14,
     )
     with pytest.raises(ValueError, match="thetas"):
-        TASK.step_costs(np.zeros((4, TASK.n_steps)), 0)
+        TASK.step_rollouts(np.zeros((4, TASK.n_steps)), 0)
 
 
 # PI2 on the LQ task: K = 20, σ = 0.3 per step (fixed), h = 10, 8000 rollouts from k0 = 0.
@@ -538,12 +589,12 @@ def test_pi2_approaches_the_optimal_gain_on_nine_of_ten_seeds():
     errors = []
     for s in SEEDS:
         pi2 = PI2([0.0], 0.3, TASK.n_steps, n_rollouts=20, seed=s)
-        result = optimize_steps(pi2, TASK, max_rollouts=8000, seed=100 + s)
+        result = optimize(pi2, TASK, max_rollouts=8000, seed=100 + s)
         assert result.rollouts <= 8000
         errors.append(abs(result.theta[0] - K_STAR))
     assert sum(e <= 0.4 * abs(K_STAR) for e in errors) >= 9, f"PI2: {np.round(errors, 3)}"
-    again = optimize_steps(PI2([0.0], 0.3, TASK.n_steps, seed=1), TASK, max_rollouts=50, seed=2)
-    twice = optimize_steps(PI2([0.0], 0.3, TASK.n_steps, seed=1), TASK, max_rollouts=50, seed=2)
+    again = optimize(PI2([0.0], 0.3, TASK.n_steps, seed=1), TASK, max_rollouts=50, seed=2)
+    twice = optimize(PI2([0.0], 0.3, TASK.n_steps, seed=1), TASK, max_rollouts=50, seed=2)
     np.testing.assert_array_equal(again.thetas, twice.thetas)
     np.testing.assert_array_equal(again.history["steps"], again.history["rollouts"] * 20)
 
@@ -566,7 +617,19 @@ def test_pi2_refuses_bad_settings(kwargs, name):
     with pytest.raises(TypeError, match="elite"):
         PI2([0.0], 1.0, 20, elite=0.2)
     pi2 = PI2([0.0], 1.0, 20, n_rollouts=4)
-    with pytest.raises(ValueError, match="step_costs"):
-        pi2.tell(pi2.ask(), np.zeros((4, 19)))
-    with pytest.raises(TypeError, match="step_costs"):
-        optimize_steps(pi2, object(), max_rollouts=10)
+    with pytest.raises(ValueError, match=r"costs must have shape \(4, 20\)"):
+        pi2.tell(pi2.ask(), StepCosts(np.zeros((4, 19))))
+    with pytest.raises(TypeError, match="StepCosts"):
+        pi2.tell(pi2.ask(), np.zeros((4, 20)))  # bare costs: PI2 is told a StepCosts
+
+    class CostsOnly:  # a task answering the parameter-space request only
+        requests = (ParameterRollouts,)
+
+        def costs(self, thetas, seed):
+            return np.zeros(len(thetas))
+
+    not_steps = r"PI2 asks for StepRollouts \(task\.step_rollouts\), which the CostsOnly task"
+    with pytest.raises(TypeError, match=not_steps):
+        optimize(pi2, CostsOnly(), max_rollouts=10)
+    with pytest.raises(TypeError, match="declares no requests"):
+        optimize(pi2, object(), max_rollouts=10)

@@ -89,3 +89,110 @@ def test_reduces_the_via_point_error_on_nine_of_ten_seeds(name):
         assert result.history["steps"][-1] == result.rollouts * VIA.n_steps
         ratios.append(VIA.noiseless_metric(result.theta) / start)
     assert sum(r < 0.1 for r in ratios) >= 9, f"{name}: error ratios {np.round(ratios, 4)}"
+
+
+# -- PI2 (step-based) on the primitive tasks: StepRollouts answered by step_rollouts --------
+
+
+# PI2 from θ₀ = 0 with σ = 300 (via point) or 100 (rhythmic) per step, K = 10, 200
+# deterministic rollouts (20 updates), seeds 0..2: the via error falls to 0.06–0.20 of its
+# start, the rhythmic error of the last period to 0.85–0.87; the bounds below (0.5, 0.95)
+# leave a margin on seed 0, the one checked.
+@pytest.mark.parametrize(
+    ("make", "std", "bound"),
+    [(via_point_task, 300.0, 0.5), (rhythmic_task, 100.0, 0.95)],
+    ids=["via-point", "rhythmic"],
+)
+def test_pi2_runs_through_optimize_on_the_primitive_tasks(make, std, bound):
+    from fepg.tasks import StepRollouts
+    from fepg.train import PI2
+
+    task = make()
+    assert StepRollouts in task.requests
+    p = task.n_params
+    runs = [
+        optimize(PI2(np.zeros(p), std, task.n_steps, n_rollouts=10, seed=0), task,
+                 max_rollouts=200, seed=0)
+        for _ in range(2)
+    ]  # fmt: skip
+    result = runs[0]
+    assert result.stopped == "budget" and result.n_updates == 20 and result.rollouts == 200
+    np.testing.assert_array_equal(result.history["rollouts"], np.arange(10, 201, 10))
+    np.testing.assert_array_equal(
+        result.history["steps"], result.history["rollouts"] * task.n_steps
+    )
+    assert np.all(np.isfinite(result.thetas)) and np.all(np.isfinite(result.history["mean_cost"]))
+    np.testing.assert_allclose(result.costs, [task.noiseless_cost(th) for th in result.thetas[1:]],
+                               rtol=1e-12)  # fmt: skip
+    start = task.noiseless_metric(np.zeros(p))
+    assert task.noiseless_metric(result.theta) < bound * start
+    np.testing.assert_array_equal(runs[1].thetas, result.thetas)  # same seeds, same run
+
+
+def test_pi2_with_equal_costs_steps_by_the_projected_time_averaged_noise():
+    # The exact limit on a primitive: every step cost 0 (state cost 0, control weight 0),
+    # so P_{i,t} = 1/K and one update moves θ by exactly
+    #     δθ = Σ_t w_t (1/K) Σ_i M_{i,t} ε_{i,t},   w_t = (N − t) / Σ_t (N − t),
+    #     M_{i,t} = g_t g_tᵀ / (g_tᵀ g_t),
+    # with g_t the z-row of G(s_t) along the deterministic rollout. G depends on the
+    # phase only (θ-free, the same for every rollout), and for one DOF its z-row is the
+    # basis vector a Φ(x_t) / τ. Everything here is computed from the primitive, not from
+    # step_rollouts or PI2: the two sides differ by round-off only (pinv against the
+    # outer product, summation order), hence rtol 1e-12.
+    from fepg.tasks import PrimitiveTask, StepRollouts
+    from fepg.train import PI2
+
+    prim = PointAttractor(6, exploration=1.0)
+    t = np.linspace(0.0, 1.0, 41)
+    n = t.size - 1
+    task = PrimitiveTask(
+        prim,
+        t,
+        lambda paths: np.zeros(paths.x.shape[0]),
+        control_weight=0.0,
+        step_cost=lambda paths: np.zeros((paths.x.shape[0], n)),
+        name="flat",
+    )
+    theta0 = np.random.default_rng(5).normal(size=prim.n_params) * 50
+    k = 7
+    pi2 = PI2(theta0, 40.0, n, n_rollouts=k, seed=3)
+    request = pi2.ask()
+    assert isinstance(request, StepRollouts)
+    answer = request.answer_from(task, None)
+    np.testing.assert_array_equal(answer.costs, np.zeros((k, n)))
+    pi2.tell(request, answer)
+
+    # the basis rows, independently: the deterministic rollout's states, G's z-row
+    prim.set_params(theta0)
+    states = prim.deterministic_states(t)[:-1]  # s_t, t = 0 .. N−1
+    g = prim.G(states)[:, prim.z_index, :][:, 0, :]  # (N, P): one DOF, one row
+    phase = states[:, : prim.n_canonical]
+    np.testing.assert_allclose(
+        g, prim.forcing_scale()[0] * prim.features(phase) / prim.tau, rtol=1e-12, atol=0
+    )  # the scaled basis vector
+    m = np.einsum("tp,tq->tpq", g, g) / np.einsum("tp,tp->t", g, g)[:, None, None]
+    eps = request.thetas - theta0  # (K, N, P)
+    mean_projected = np.einsum("tpq,ktq->tp", m, eps) / k  # (1/K) Σ_i M_t ε_{i,t}
+    w = (n - np.arange(n)) / np.sum(n - np.arange(n))
+    expected = w @ mean_projected
+    np.testing.assert_allclose(pi2.mean - theta0, expected, rtol=1e-12, atol=0)
+    # the same update through optimize (one update of K rollouts)
+    again = optimize(PI2(theta0, 40.0, n, n_rollouts=k, seed=3), task, max_rollouts=k, seed=0)
+    assert again.n_updates == 1
+    np.testing.assert_array_equal(again.theta, pi2.mean)
+
+
+@pytest.mark.parametrize("task", [VIA, rhythmic_task()], ids=["via-point", "rhythmic"])
+def test_step_rollouts_with_a_constant_theta_sum_to_the_noiseless_cost(task):
+    # With θ_{i,t} = θ_i for every t, each row of step_rollouts' costs sums to
+    # noiseless_cost(θ_i): both are the Euler recursion of the same system, step_rollouts
+    # step by step and noiseless_cost through the primitive's linear filter (cached
+    # responses), and the step costs split the state cost exactly (the via cost on one
+    # step, the trapezoid rule step by step); they differ by round-off only, hence rtol 1e-9.
+    thetas = np.random.default_rng(2).normal(size=(4, task.n_params)) * 200
+    per_step = np.repeat(thetas[:, None, :], task.n_steps, axis=1)
+    answer = task.step_rollouts(per_step, 0)
+    assert answer.costs.shape == (4, task.n_steps)
+    assert answer.basis.shape == (4, task.n_steps, task.primitive.n_dofs, task.n_params)
+    expected = [task.noiseless_cost(theta) for theta in thetas]
+    np.testing.assert_allclose(answer.costs.sum(axis=1), expected, rtol=1e-9)

@@ -27,6 +27,11 @@ def break_savez(monkeypatch, exc):
     monkeypatch.setattr(fepg_files.np, "savez", savez)
 
 
+def updates(n):
+    """A run of n updates (train has no n_updates: a callback stops it)."""
+    return {"max_rollouts": 10**6, "callback": lambda update, theta, record: update >= n}
+
+
 def assert_only(folder, *names):
     assert sorted(p.name for p in folder.iterdir()) == sorted(names)
 
@@ -53,12 +58,17 @@ def test_an_interrupted_paths_save_keeps_the_old_file(tmp_path, monkeypatch, exc
 @pytest.mark.parametrize("exc", [OSError(28, "No space left on device"), KeyboardInterrupt()])
 def test_an_interrupted_checkpoint_keeps_the_previous_update(tmp_path, monkeypatch, exc):
     task, theta0, path = via_point_task(n_rollouts=4), np.zeros(10), tmp_path / "ck"
-    first = train(FreeEnergy(), task, theta0, n_updates=1, checkpoint=path, seed=3)
+    first = train(FreeEnergy(), task, theta0, checkpoint=path, seed=3, **updates(1))
     before = fepg_files.read_npz(path, kind="checkpoint")
 
     break_savez(monkeypatch, exc)
-    with pytest.raises(type(exc)):  # update 2 is computed, its checkpoint write fails
-        train(FreeEnergy(), task, theta0, n_updates=2, checkpoint=path, seed=3)
+    # update 2 is computed, its checkpoint write fails
+    if isinstance(exc, KeyboardInterrupt):  # optimize ends the run: stopped "interrupted"
+        result = train(FreeEnergy(), task, theta0, checkpoint=path, seed=3, **updates(2))
+        assert result.stopped == "interrupted"
+    else:
+        with pytest.raises(type(exc)):
+            train(FreeEnergy(), task, theta0, checkpoint=path, seed=3, **updates(2))
     monkeypatch.undo()
 
     after = fepg_files.read_npz(path, kind="checkpoint")
@@ -67,8 +77,9 @@ def test_an_interrupted_checkpoint_keeps_the_previous_update(tmp_path, monkeypat
         np.testing.assert_array_equal(after[key], before[key])
     assert_only(tmp_path, "ck.npz")
     # and it resumes: the run continues from update 1 as if nothing had happened
-    resumed = train(FreeEnergy(), task, theta0, n_updates=2, checkpoint=path, seed=3)
-    straight = train(FreeEnergy(), task, theta0, n_updates=2, seed=3)
+    resumed = train(FreeEnergy(), task, theta0, checkpoint=path, seed=3, **updates(2))
+    straight = train(FreeEnergy(), task, theta0, seed=3, **updates(2))
+    assert resumed.n_updates == straight.n_updates == 2
     np.testing.assert_array_equal(resumed.thetas[:2], first.thetas)
     np.testing.assert_array_equal(resumed.thetas, straight.thetas)
 

@@ -46,16 +46,21 @@ def test_n_updates_counts_updates_not_steps():
 def test_checkpoint_needs_a_fixed_seed(tmp_path):
     task = via_point_task()
     with pytest.raises(ValueError, match="fixed seed"):
-        train(FreeEnergy(rho=1.0), task, np.zeros(10), n_updates=1, seed=None,
+        train(FreeEnergy(rho=1.0), task, np.zeros(10), max_rollouts=50, seed=None,
               checkpoint=tmp_path / "run")  # fmt: skip
 
 
 def test_free_energy_stores_rho_as_a_float_so_checkpoints_resume(tmp_path):
     assert repr(FreeEnergy(rho=1)) == repr(FreeEnergy(rho=1.0))
     task = via_point_task()
-    train(FreeEnergy(rho=1), task, np.zeros(10), n_updates=1, seed=0, checkpoint=tmp_path / "c")
-    res = train(FreeEnergy(rho=1.0), task, np.zeros(10), n_updates=2, seed=0,
-                checkpoint=tmp_path / "c")  # fmt: skip
+
+    def stop_after(n):  # train has no n_updates: a callback stops the run
+        return lambda update, theta, record: update >= n
+
+    train(FreeEnergy(rho=1), task, np.zeros(10), max_rollouts=10**6, seed=0,
+          checkpoint=tmp_path / "c", callback=stop_after(1))  # fmt: skip
+    res = train(FreeEnergy(rho=1.0), task, np.zeros(10), max_rollouts=10**6, seed=0,
+                checkpoint=tmp_path / "c", callback=stop_after(2))  # fmt: skip
     assert res.n_updates == 2
 
 

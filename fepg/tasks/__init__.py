@@ -8,6 +8,10 @@
   :class:`ArmFeatures`) and :func:`car_tracking` (RC car, :class:`CarFeatures`,
   :class:`ControlCost`), both :class:`TrackingTask`; :func:`episodic_tracking`
   (:class:`EpisodicTracking`) gives their episodes to the episodic methods.
+- What a learning method asks a task for: :class:`ParameterRollouts`,
+  :class:`StepRollouts` (answered with :class:`StepCosts`), :class:`NoisyRollouts` (answered
+  with a :class:`Batch`) and :class:`NoiselessCosts`; a task lists those it answers in
+  its ``requests``.
 - The quadruped jump: :func:`jump_task` (:class:`JumpTask`) on the jump toy.
 - A scalar discounted linear-quadratic problem with closed forms (J, ∇J, k*, the
   Fisher information, the Gaussian-smoothed J): :func:`linear_quadratic_task`
@@ -33,6 +37,16 @@ from ._jump import JumpTask, jump_success_rate, jump_task
 from ._linear_quadratic import LinearQuadraticTask, linear_quadratic_task
 from ._linear_quadratic_data import LinearQuadraticNoise, LinearQuadraticRollouts
 from ._primitive_task import Batch, PrimitiveTask
+from ._requests import (
+    REQUEST_TYPES,
+    NoiselessCosts,
+    NoisyRollouts,
+    ParameterRollouts,
+    Request,
+    StepCosts,
+    StepRollouts,
+    answered_requests,
+)
 from ._rhythmic import rhythmic_task
 from ._tracking import TrackingTask
 from ._via_point import via_point_task
@@ -45,6 +59,7 @@ __all__ = [
     "CAR_FEATURE_NAMES",
     "CAR_SIGN_MATRIX",
     "CAR_STATE_WEIGHTS",
+    "REQUEST_TYPES",
     "ArmFeatures",
     "Batch",
     "CarFeatures",
@@ -54,8 +69,15 @@ __all__ = [
     "LinearQuadraticNoise",
     "LinearQuadraticRollouts",
     "LinearQuadraticTask",
+    "NoiselessCosts",
+    "NoisyRollouts",
+    "ParameterRollouts",
     "PrimitiveTask",
+    "Request",
+    "StepCosts",
+    "StepRollouts",
     "TrackingTask",
+    "answered_requests",
     "arm_tracking",
     "car_tracking",
     "episodic_tracking",

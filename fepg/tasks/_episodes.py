@@ -36,6 +36,7 @@ from fepg.sde.checks import count, finite_array, nonnegative, positive
 from fepg.systems import Trajectory, closed_loop_rollout
 
 from ._primitive_task import Batch
+from ._requests import NoiselessCosts, NoisyRollouts, ParameterRollouts
 from ._tracking import TrackingTask
 
 __all__ = ["EpisodicTracking", "episodic_tracking"]
@@ -68,6 +69,8 @@ class EpisodicTracking:
     n_steps : int
         E (the history's "steps" count E per episode).
     """
+
+    requests = (NoisyRollouts, ParameterRollouts, NoiselessCosts)
 
     task: TrackingTask
     episode_steps: int

@@ -68,6 +68,7 @@ from fepg.sde.checks import count, finite, finite_array, nonnegative, positive
 
 from ._linear_quadratic_data import LinearQuadraticNoise, LinearQuadraticRollouts
 from ._primitive_task import Batch
+from ._requests import NoiselessCosts, NoisyRollouts, ParameterRollouts, StepCosts, StepRollouts
 
 __all__ = ["LinearQuadraticTask", "linear_quadratic_task"]
 
@@ -101,6 +102,8 @@ class LinearQuadraticTask:
     start_std : float
         s₀ >= 0 of the start (0: a fixed start μ₀).
     """
+
+    requests = (NoisyRollouts, ParameterRollouts, StepRollouts, NoiselessCosts)
 
     a: float
     b: float
@@ -504,7 +507,7 @@ class LinearQuadraticTask:
             raise ValueError(f"thetas must have shape (K, 1) (one gain per row), got {th.shape}")
         return self.simulate(th[:, 0], th.shape[0], seed).cost
 
-    def step_costs(self, thetas: ArrayLike, seed: SeedLike = None) -> NDArray[np.float64]:
+    def step_rollouts(self, thetas: ArrayLike, seed: SeedLike = None) -> StepCosts:
         """Per-step costs of one rollout per row of per-step gains (step-based methods, PI2).
 
         Parameters
@@ -516,9 +519,10 @@ class LinearQuadraticTask:
 
         Returns
         -------
-        ndarray, shape (K, N)
-            The discounted step costs (``simulate(...).step_costs``: the terminal cost
-            in the last column), so a row's sum is the rollout's total cost.
+        StepCosts
+            ``costs`` (K, N): the discounted step costs (``simulate(...).step_costs``: the
+            terminal cost in the last column), so a row's sum is the rollout's total cost;
+            ``basis`` None (one gain acting through the state: PI2's projection is 1).
         """
         th = finite_array(thetas, "thetas")
         if th.ndim != 3 or th.shape[0] < 1 or th.shape[1:] != (self.n_steps, 1):
@@ -526,7 +530,7 @@ class LinearQuadraticTask:
                 f"thetas must have shape (K, {self.n_steps}, 1) (one gain per rollout and "
                 f"step), got shape {th.shape}"
             )
-        return self.simulate(th[:, :, 0], th.shape[0], seed).step_costs
+        return StepCosts(self.simulate(th[:, :, 0], th.shape[0], seed).step_costs)
 
     def noiseless_cost(self, theta: ArrayLike) -> float:
         """The exact expected cost J(k) of θ = (k,): the closed form, without sampling noise.

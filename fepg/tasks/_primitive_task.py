@@ -30,6 +30,8 @@ from fepg.sde.checks import (
 from fepg.sde.checks import seed as check_seed
 from fepg.sde.executors import check_executor
 
+from ._requests import NoiselessCosts, NoisyRollouts, ParameterRollouts, StepCosts, StepRollouts
+
 __all__ = ["Batch", "PrimitiveTask"]
 
 _IN_RANGE = 1e-10
@@ -85,6 +87,11 @@ class PrimitiveTask:
     settings : dict
         The factory's arguments (recorded in checkpoints, so that a checkpoint
         is only resumed with the same task).
+    step_cost : callable, optional
+        ``step_cost(paths) -> (K, N)``: the state cost charged to each step (step k
+        to the control that moves the state from grid point k to k + 1), whose rows
+        sum to ``state_cost(paths)``; with it the task answers
+        :class:`StepRollouts` (step-based methods, PI2).
     """
 
     primitive: MovementPrimitive
@@ -96,6 +103,7 @@ class PrimitiveTask:
     metric: Callable[[Paths], NDArray[np.float64]] | None = None
     name: str = "task"
     settings: dict = field(default_factory=dict)
+    step_cost: Callable[[Paths], NDArray[np.float64]] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -108,10 +116,11 @@ class PrimitiveTask:
         self.t = time_grid(self.t, "t")
         if self.primitive.exploration is None:
             raise ValueError(f"{self.name}: the primitive needs exploration noise to learn")
-        for name in ("state_cost", "metric"):
+        for name in ("state_cost", "metric", "step_cost"):
             fn = getattr(self, name)
-            if not (callable(fn) or (name == "metric" and fn is None)):
-                raise TypeError(f"{name} must be callable (paths) -> (K,), got {fn!r}")
+            if not (callable(fn) or (name != "state_cost" and fn is None)):
+                shape = "(K, N)" if name == "step_cost" else "(K,)"
+                raise TypeError(f"{name} must be callable (paths) -> {shape}, got {fn!r}")
         self.control_weight = nonnegative(self.control_weight, "control_weight")
         self.n_rollouts = count(self.n_rollouts, "n_rollouts", minimum=2)
         if self.until is not None:
@@ -121,6 +130,13 @@ class PrimitiveTask:
                     f"until must be a grid index in [0, {self.t.size - 1}] (N = {self.t.size - 1} "
                     f"steps), got {self.until}"
                 )
+
+    @property
+    def requests(self) -> tuple[type, ...]:
+        """The requests the task answers: noisy rollouts at θ, one rollout per θ,
+        noiseless costs, and per-step parameters when it has a ``step_cost``."""
+        answered = (NoisyRollouts, ParameterRollouts, NoiselessCosts)
+        return answered + ((StepRollouts,) if self.step_cost is not None else ())
 
     @property
     def n_params(self) -> int:
@@ -226,8 +242,9 @@ class PrimitiveTask:
             Where the rollouts run step by step (the filter does not apply,
             :meth:`~fepg.primitives.MovementPrimitive.why_not_filter`), ``simulate``
             sends their blocks of paths to it (``simulate(..., executor=executor)``: the
-            same bits as without it). The linear filter computes the whole batch here in
-            one vectorised pass, faster than sending it anywhere, so it does not use it.
+            same bits as without it). Where the linear filter applies it computes the
+            whole batch here in one vectorised pass, faster than sending it anywhere, and
+            an executor is refused (ValueError) rather than ignored.
 
         Returns
         -------
@@ -236,8 +253,15 @@ class PrimitiveTask:
         theta = self.check_theta(theta)
         k = self.n_rollouts if n_rollouts is None else count(n_rollouts, "n_rollouts")
         executor = check_executor(executor)
+        if executor is not None and not self.primitive.why_not_filter():
+            raise ValueError(
+                f"executor: the {self.name} task's {k} rollouts are one vectorised pass of the "
+                "linear filter here, which an executor cannot speed up; pass executor=None (an "
+                "executor pays off for many runs at once, or for a primitive simulated step by "
+                "step)"
+            )
         self.primitive.set_params(theta)
-        if executor is None or not self.primitive.why_not_filter():
+        if executor is None:
             paths = self.primitive.rollout(self.t, k, seed=seed)
         else:
             paths = self.primitive.rollout(self.t, k, seed=seed, executor=executor)
@@ -249,10 +273,10 @@ class PrimitiveTask:
     def score(self, paths: Paths) -> NDArray[np.float64]:
         """The causal Girsanov score of rollouts of the primitive, shape (K, P).
 
-        ``girsanov_score(primitive, paths, until=until)`` (DESIGN.md §3), all steps at
-        once. Given the phase, J_θF = G_k and C_k = G_k L have non-zero rows only at
-        z (g_k and c_k, shape (D, P)), so C_k⁺ J_θF = c_k⁺ g_k and the score is
-        Σ_{k < until} (c_k⁺ g_k)ᵀ ΔW_k where the range condition g_k = c_k c_k⁺ g_k
+        ``girsanov_score(primitive, paths, until=until)`` (the free-energy paper's
+        Lemma 1), all steps at once. Given the phase, J_θF = G_k and C_k = G_k L have
+        non-zero rows only at z (g_k and c_k, shape (D, P)), so C_k⁺ J_θF = c_k⁺ g_k and the
+        score is Σ_{k < until} (c_k⁺ g_k)ᵀ ΔW_k where the range condition g_k = c_k c_k⁺ g_k
         holds on every step (relative residual <= 1e-10); the pseudo-inverses of the
         N small blocks are one stacked call, since every rollout shares the phase.
         Paths that do not share one canonical trajectory, a primitive that is not
@@ -358,7 +382,7 @@ class PrimitiveTask:
     def costs(self, thetas: ArrayLike, seed: SeedLike = None) -> NDArray[np.float64]:
         """The cost of one deterministic rollout per θ_i: the parameter-space regime.
 
-        For the parameter-space methods of :func:`fepg.train.optimize` (PI^BB, CEM,
+        The answer to :class:`ParameterRollouts`, for the parameter-space methods (PI^BB, CEM,
         CMA-ES, ...): the exploration is the sampling of the θ_i themselves, so each θ_i
         is rolled out once *without* the primitive's exploration noise (as PI^BB and
         CMA-ES on DMPs in dmpbbo: deterministic rollouts of the sampled θ_i), and its
@@ -370,8 +394,8 @@ class PrimitiveTask:
         thetas : array_like, shape (K, P)
             One parameter vector per rollout, K >= 1.
         seed : int, Generator, SeedSequence or None
-            Checked and unused: the rollouts are deterministic (the argument is the
-            :class:`fepg.train.CostTask` interface's).
+            Checked and unused: the rollouts are deterministic (the argument is that of the
+            answer to :class:`ParameterRollouts`).
 
         Returns
         -------
@@ -389,3 +413,54 @@ class PrimitiveTask:
         paths = Paths(t=self.t, x=x, u=None, noise=None, grid=self.t, method="euler")
         control = 0.5 * self.control_weight * self.duration * np.einsum("kp,kp->k", th, th)
         return self._state_cost(paths, k) + control
+
+    def step_rollouts(self, thetas: ArrayLike, seed: SeedLike = None) -> StepCosts:
+        """Per-step costs of one deterministic rollout per row of per-step parameters (PI2).
+
+        Rollout i applies θ_{i,t} at step t: the Euler recursion
+        s_{t+1} = s_t + Δt_t (F(s_t) + G(s_t) θ_{i,t}) from :meth:`~fepg.primitives.
+        MovementPrimitive.reset`, without the primitive's exploration (the exploration is
+        the per-step sampling of θ itself, as :meth:`costs`). Step t is charged
+        ``step_cost`` plus the control cost c · ½ θ_{i,t}ᵀθ_{i,t} Δt_t, so with θ constant
+        in t a row sums to :meth:`noiseless_cost` (to round-off). The basis of step t is
+        the rows of G(s_t) at the transformation system, (D, P): PI2 projects on them.
+
+        Parameters
+        ----------
+        thetas : array_like, shape (K, N, P)
+            θ_{i,t}, one per rollout and step.
+        seed : int, Generator, SeedSequence or None
+            Checked and unused: the rollouts are deterministic.
+
+        Returns
+        -------
+        StepCosts
+            ``costs`` (K, N) and ``basis`` (K, N, D, P).
+        """
+        check_seed(seed)
+        if self.step_cost is None:
+            raise ValueError(
+                f"{self.name}: step_rollouts needs the task's step_cost (the state cost of each "
+                "step); build the task with one"
+            )
+        th = finite_array(thetas, "thetas")
+        n, p = self.n_steps, self.n_params
+        if th.ndim != 3 or th.shape[0] < 1 or th.shape[1:] != (n, p):
+            raise ValueError(
+                f"thetas must have shape (K, {n}, {p}) (one θ per rollout and step), "
+                f"got shape {th.shape}"
+            )
+        prim, k = self.primitive, th.shape[0]
+        dt = np.diff(self.t)
+        x = np.empty((k, n + 1, prim.n_state))
+        x[:, 0] = prim.reset()
+        basis = np.empty((k, n, len(range(prim.n_state)[prim.z_index]), p))
+        for t in range(n):  # a loop over steps; each step is one batched product over paths
+            s = x[:, t]
+            g = prim.G(s)  # (K, n, P)
+            basis[:, t] = g[:, prim.z_index]
+            x[:, t + 1] = s + dt[t] * (prim.F(s) + np.einsum("knp,kp->kn", g, th[:, t]))
+        paths = Paths(t=self.t, x=x, u=None, noise=None, grid=self.t, method="euler")
+        state = output_array(self.step_cost(paths), (k, n), f"{self.name}: step_cost")
+        control = 0.5 * self.control_weight * dt * np.einsum("ktp,ktp->kt", th, th)
+        return StepCosts(state + control, basis)

@@ -71,6 +71,11 @@ def rhythmic_task(
         err2 = (paths.x[:, :, y_index] - target) ** 2
         return np.trapezoid(err2, t, axis=1)
 
+    def step_cost(paths: Paths) -> NDArray[np.float64]:
+        # the trapezoid rule step by step: step k is charged ½ (e_k² + e_{k+1}²) Δt_k
+        err2 = (paths.x[:, :, y_index] - target) ** 2
+        return 0.5 * (err2[:, :-1] + err2[:, 1:]) * np.diff(t)
+
     def rms_last_period(paths: Paths) -> NDArray[np.float64]:
         err = paths.x[:, last, y_index] - target[last]
         return np.sqrt((err**2).mean(axis=1))
@@ -83,6 +88,7 @@ def rhythmic_task(
         n_rollouts,
         metric=rms_last_period,
         name="rhythmic",
+        step_cost=step_cost,
         settings={"frequency": frequency, "periods": periods,
                   "steps_per_period": steps_per_period, "n_basis": n_basis,
                   "exploration": exploration},

@@ -79,6 +79,13 @@ def via_point_task(
     def state_cost(paths: Paths) -> NDArray[np.float64]:
         return via_weight * via_error(paths) ** 2
 
+    def step_cost(paths: Paths) -> NDArray[np.float64]:
+        # the via cost charged to the last step before t* (the control that reaches it)
+        out = np.zeros((paths.x.shape[0], t.size - 1))
+        if index > 0:
+            out[:, index - 1] = state_cost(paths)
+        return out
+
     return PrimitiveTask(
         primitive,
         t,
@@ -88,6 +95,7 @@ def via_point_task(
         until=index if causal else None,
         metric=via_error,
         name="via point",
+        step_cost=step_cost,
         settings={"p_star": p_star, "t_star": t_star, "dt": dt, "duration": duration,
                   "n_basis": n_basis, "via_weight": via_weight, "exploration": exploration,
                   "causal": causal},

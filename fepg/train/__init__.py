@@ -11,65 +11,60 @@
   :func:`run_reinforce` (with or without resets) and :func:`run_reinforce_online`.
 - The quadruped jump's H = 1 sign rule: :func:`jump_sign_update`, :func:`learn_jump`
   (resumable checkpoints).
-- Every method of the family on one ask/tell interface, run by :func:`optimize`: the
+- Every method of the family behind one protocol (:class:`Method`: ``asks``, ``ask``,
+  ``tell``, ``stop``, ``state``, ``load_state``), run by :func:`optimize`: the
   parameter-space :class:`CEM`, :class:`PIBB`, :class:`EpisodicREPS`, :class:`CMAES`
-  (needs ``cma``), :class:`ParameterGradient` (PGPE) and :class:`PoWER` (:class:`AskTell`:
-  ask for K parameter vectors, one rollout each); the step-based :class:`PI2` (per-step
-  parameters and costs; :func:`optimize_steps` is the same loop); and the action-space
-  gradients, :class:`fepg.gradients.FreeEnergy` or :class:`~fepg.gradients.LikelihoodRatio`
-  with a step rule, as :class:`GradientDescent` (ask for K noisy rollouts at θ, and for a
-  line search's noiseless costs, each counted: :class:`Rollouts`).
+  (needs ``cma``), :class:`ParameterGradient` (PGPE) and :class:`PoWER` (they ask for
+  :class:`fepg.tasks.ParameterRollouts`, one rollout per parameter vector); the step-based
+  :class:`PI2` (:class:`fepg.tasks.StepRollouts`: per-step parameters, answered with
+  per-step costs and the policy's basis); and the action-space gradients,
+  :class:`fepg.gradients.FreeEnergy` or :class:`~fepg.gradients.LikelihoodRatio` with a
+  step rule (:class:`FixedStep`, :class:`LineSearch`), as :class:`GradientDescent`
+  (:class:`fepg.tasks.NoisyRollouts` at θ, and :class:`fepg.tasks.NoiselessCosts` for a
+  line search, each counted); :func:`train` is its short form.
 
-The protocols of what the loops accept (system, feature map, task, step rule) are
-:class:`System`, :class:`FeatureMap`, :class:`RolloutTask` and :class:`StepRule`.
+The protocols of the systems and feature maps the loops accept are :class:`System` and
+:class:`FeatureMap`.
 Every closed-loop rollout goes through :func:`fepg.systems.closed_loop_rollout`.
 """
 
-from ._ask_tell import COVARIANCES, AskTell
 from ._cem import CEM
 from ._cmaes import CMAES
-from ._gradient_descent import REQUEST_KINDS, GradientDescent, Rollouts
+from ._gradient_descent import GradientDescent
 from ._jump import jump_sign_update, learn_jump
-from ._loop import FixedStep, LineSearch, train
-from ._optimize import CostTask, optimize
+from ._loop import train
+from ._method import Method
+from ._optimize import optimize
 from ._parameter_gradient import ParameterGradient
 from ._pgsd import run_episodic, run_online
-from ._pi2 import PI2, optimize_steps, pi2_weights
-from ._pibb import PIBB, PIBB_COVARIANCE_UPDATES, pibb_weights
-from ._power import POWER_STD_UPDATES, PoWER
-from ._protocols import Estimator, FeatureMap, RolloutTask, StepRule, System
+from ._pi2 import PI2, pi2_weights
+from ._pibb import PIBB, pibb_weights
+from ._power import PoWER
+from ._protocols import FeatureMap, System
 from ._reinforce import reinforce_gradient, run_reinforce, run_reinforce_online
 from ._reps import EpisodicREPS, reps_weights
-from ._result import LearningResult
+from ._result import DivergedError, LearningResult
+from ._steps import FixedStep, LineSearch
 
 __all__ = [
     "CEM",
     "CMAES",
-    "COVARIANCES",
     "PI2",
     "PIBB",
-    "PIBB_COVARIANCE_UPDATES",
-    "POWER_STD_UPDATES",
-    "REQUEST_KINDS",
-    "AskTell",
-    "CostTask",
+    "DivergedError",
     "EpisodicREPS",
-    "Estimator",
     "FeatureMap",
     "FixedStep",
     "GradientDescent",
     "LearningResult",
     "LineSearch",
+    "Method",
     "ParameterGradient",
     "PoWER",
-    "RolloutTask",
-    "Rollouts",
-    "StepRule",
     "System",
     "jump_sign_update",
     "learn_jump",
     "optimize",
-    "optimize_steps",
     "pi2_weights",
     "pibb_weights",
     "reinforce_gradient",

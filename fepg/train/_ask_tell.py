@@ -1,13 +1,11 @@
-r"""The ask/tell interface of the parameter-space policy-search family (DESIGN.md §7).
+r"""What the parameter-space methods of the policy-search family share.
 
-A parameter-space method, in the style of ``cma``, is an object that
-
-- ``ask() -> thetas (K, P)``: proposes K parameter vectors, one rollout each;
-- ``tell(thetas (K, P), costs (K,)) -> dict``: updates its search distribution from
-  the total cost of each of those rollouts and returns the update's diagnostics (a
-  flat dict of floats, the same keys at every update; :func:`fepg.train.optimize`
-  records them in the history);
-- ``mean`` (P,): its current estimate of θ; ``n_rollouts``: K, the rows of every ask.
+A parameter-space method (:class:`fepg.train.Method`, in the style of ``cma``) asks for K
+parameter vectors, one rollout each (:class:`fepg.tasks.ParameterRollouts`), is told the
+total cost of each of those rollouts and updates its search distribution; ``tell``
+returns the update's diagnostics (a flat dict of floats, the same keys at every update;
+:func:`fepg.train.optimize` records them in the history). ``mean`` (P,) is its current
+estimate of θ; ``n_rollouts`` is K, the rows of every ask.
 
 A method takes a ``seed`` (int, Generator, SeedSequence or None) at construction and
 draws its samples from its own Generator only, so the same seed gives the same run.
@@ -21,54 +19,23 @@ square root; ``std`` for a diagonal Σ).
 
 from __future__ import annotations
 
-import json
 import math
-from typing import Literal, Protocol, runtime_checkable
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike, root_seed
 from fepg.sde.checks import count, finite_array, nonnegative, positive
+from fepg.tasks import ParameterRollouts
 
-__all__ = ["COVARIANCES", "AskTell"]
+from ._method import MethodBase
+from ._rng import rng_state, set_rng_state
+
+__all__ = ["COVARIANCES"]
 
 COVARIANCES: tuple[str, ...] = ("diagonal", "full")
 """The covariance shapes of the Gaussian search distributions."""
-
-
-@runtime_checkable
-class AskTell(Protocol):
-    """A parameter-space method: :class:`CEM`, :class:`PIBB`, :class:`EpisodicREPS`,
-    :class:`CMAES`, :class:`ParameterGradient`."""
-
-    n_rollouts: int
-
-    @property
-    def mean(self) -> NDArray[np.float64]:
-        """The current estimate of θ, shape (P,)."""
-        ...
-
-    def ask(self) -> NDArray[np.float64]:
-        """The K parameter vectors to evaluate next, shape (K, P)."""
-        ...
-
-    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
-        """Update from the total cost of one rollout per row of ``thetas``.
-
-        Parameters
-        ----------
-        thetas : array_like, shape (K, P)
-            The parameters evaluated (those of the last :meth:`ask`).
-        costs : array_like, shape (K,)
-            The total cost of each one's rollout.
-
-        Returns
-        -------
-        dict of str to float
-            The update's diagnostics (``"step_size"``, ``"grad_norm"``, ``"std"`` ...).
-        """
-        ...
 
 
 def generator(seed: SeedLike) -> np.random.Generator:
@@ -92,10 +59,11 @@ def start(theta0: ArrayLike, std0: ArrayLike) -> tuple[NDArray, NDArray]:
 
 
 def told(
-    thetas: ArrayLike, costs: ArrayLike, n_rollouts: int, n_params: int
+    request: ParameterRollouts, costs: ArrayLike, n_rollouts: int, n_params: int
 ) -> tuple[NDArray, NDArray]:
-    """``thetas`` (K, P) and ``costs`` (K,) checked finite and of the method's K and P."""
-    th = finite_array(thetas, "thetas")
+    """The request's ``thetas`` (K, P) and ``costs`` (K,) checked finite and of the
+    method's K and P."""
+    th = request.thetas
     if th.shape != (n_rollouts, n_params):
         raise ValueError(
             f"thetas must have shape ({n_rollouts}, {n_params}) (n_rollouts, P), "
@@ -105,27 +73,6 @@ def told(
     if c.shape != (n_rollouts,):
         raise ValueError(f"costs must have shape ({n_rollouts},), got shape {c.shape}")
     return th, c
-
-
-def rng_state(rng: np.random.Generator) -> dict:
-    """The Generator's ``bit_generator.state``, a JSON-able dict (a deep copy)."""
-    return json.loads(json.dumps(rng.bit_generator.state))
-
-
-def set_rng_state(rng: np.random.Generator, state: object) -> None:
-    """Put a state from :func:`rng_state` back into ``rng``; a bad one is a ValueError."""
-    if (
-        not isinstance(state, dict)
-        or state.get("bit_generator") != type(rng.bit_generator).__name__
-    ):
-        raise ValueError(
-            f"state['rng'] must be the state of a {type(rng.bit_generator).__name__} "
-            f"bit generator, got {state!r:.80}"
-        )
-    try:
-        rng.bit_generator.state = state
-    except (TypeError, ValueError, KeyError) as exc:
-        raise ValueError(f"state['rng'] cannot be restored: {exc}") from None
 
 
 def state_array(state: dict, key: str, shape: tuple[int, ...]) -> NDArray[np.float64]:
@@ -145,7 +92,7 @@ def eliteness_value(eliteness: float) -> float:
     return positive(eliteness, "eliteness")
 
 
-class DiagonalSearch:
+class DiagonalSearch(MethodBase):
     """μ and a diagonal σ (P,), read-only from outside: what PoWER and PI2 keep."""
 
     _mean: NDArray[np.float64]
@@ -167,7 +114,7 @@ class DiagonalSearch:
         """σ, shape (P,) (a copy)."""
         return self._std.copy()
 
-    def state(self) -> dict:
+    def _state(self) -> dict:
         """The method's state, without pickle: arrays and JSON-able values.
 
         Returns
@@ -178,7 +125,7 @@ class DiagonalSearch:
         """
         return {"mean": self._mean.copy(), "std": self._std.copy(), "rng": rng_state(self._rng)}
 
-    def load_state(self, state: dict) -> None:
+    def _load_state(self, state: dict) -> None:
         """Continue from a state of :meth:`state` (of a method of the same settings).
 
         Parameters
@@ -204,7 +151,7 @@ def min_std_bound(min_std: ArrayLike, n_params: int) -> NDArray[np.float64]:
     return sd
 
 
-class GaussianSearch:
+class GaussianSearch(MethodBase):
     """The Gaussian N(μ, Σ) shared by CEM, PI^BB and episodic REPS (not exported).
 
     Parameters
@@ -258,7 +205,7 @@ class GaussianSearch:
         """The standard deviations √Σ_jj, shape (P,)."""
         return np.sqrt(np.diag(self._cov))
 
-    def state(self) -> dict:
+    def _state(self) -> dict:
         """The method's state, without pickle: arrays and JSON-able values.
 
         Returns
@@ -269,7 +216,7 @@ class GaussianSearch:
         """
         return {"mean": self.mean, "cov": self.cov, "rng": rng_state(self._rng)}
 
-    def load_state(self, state: dict) -> None:
+    def _load_state(self, state: dict) -> None:
         """Continue from a state of :meth:`state` (of a method of the same settings).
 
         Parameters
@@ -282,14 +229,14 @@ class GaussianSearch:
         set_rng_state(self._rng, state.get("rng"))
         self._mean, self._cov = mean, cov
 
-    def ask(self) -> NDArray[np.float64]:
+    def _ask(self) -> ParameterRollouts:
         """K samples θ_i = μ + Σ^{1/2} ε_i, shape (K, P)."""
         eps = self._rng.standard_normal((self.n_rollouts, self.n_params))
         if self.covariance == "diagonal":
-            return self._mean + eps * self.std
+            return ParameterRollouts(self._mean + eps * self.std)
         lam, vec = np.linalg.eigh(self._cov)
         root = (vec * np.sqrt(np.maximum(lam, 0.0))) @ vec.T
-        return self._mean + eps @ root
+        return ParameterRollouts(self._mean + eps @ root)
 
     def _set(self, mean: NDArray, cov: NDArray, min_var: NDArray | None = None) -> None:
         """New μ and Σ (symmetrised, diagonal kept when diagonal, variances >= ``min_var``)."""

@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike
 
 from fepg.sde import SeedLike
 from fepg.sde.checks import finite, positive
+from fepg.tasks import ParameterRollouts
 
 from ._ask_tell import GaussianSearch, min_std_bound, told
 
@@ -91,12 +92,12 @@ class CEM(GaussianSearch):
             f"covariance={self.covariance!r})"
         )
 
-    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
+    def _tell(self, request: ParameterRollouts, costs: ArrayLike) -> dict[str, float]:
         """Refit N(μ, Σ) to the elites (module docstring).
 
         Parameters
         ----------
-        thetas : array_like, shape (K, P)
+        request : ParameterRollouts
             The samples evaluated.
         costs : array_like, shape (K,)
             Their rollouts' total costs.
@@ -106,7 +107,7 @@ class CEM(GaussianSearch):
         dict of str to float
             ``"std"``: the root mean square of the new standard deviations.
         """
-        th, c = told(thetas, costs, self.n_rollouts, self.n_params)
+        th, c = told(request, costs, self.n_rollouts, self.n_params)
         elite = th[np.argsort(c, kind="stable")[: self.n_elite]]
         mu_e = elite.mean(axis=0)
         dev = elite - mu_e

@@ -239,3 +239,143 @@ def restore_generator(rng: np.random.Generator, state: Any) -> None:
     if not isinstance(state, dict) or state.get("bit_generator") != kind:
         raise ValueError(f"the random generator's state is not one of {kind}: {state!r:.80}")
     rng.bit_generator.state = state
+
+
+def split_state(state: dict, prefix: str) -> tuple[dict, dict[str, NDArray]]:
+    """A method's or learner's ``state()`` as the JSON part and the array part.
+
+    Parameters
+    ----------
+    state : dict
+        Arrays and JSON-able values.
+    prefix : str
+        The arrays' key prefix in the archive (``"method/"``).
+
+    Returns
+    -------
+    json_part : dict
+        The values that are not arrays.
+    arrays : dict of str to ndarray
+        ``prefix + key`` -> array.
+    """
+    arrays = {f"{prefix}{k}": v for k, v in state.items() if isinstance(v, np.ndarray)}
+    return {k: v for k, v in state.items() if not isinstance(v, np.ndarray)}, arrays
+
+
+def join_state(data: dict[str, NDArray], json_part: Any, prefix: str) -> dict:
+    """The inverse of :func:`split_state`: a state from a checkpoint's archive.
+
+    Parameters
+    ----------
+    data : dict of str to ndarray
+        The archive.
+    json_part : dict
+        The JSON part (from ``meta``).
+    prefix : str
+        The arrays' key prefix.
+
+    Returns
+    -------
+    dict
+        The state.
+    """
+    if not isinstance(json_part, dict):
+        raise TypeError(f"the stored state is a {type(json_part).__name__}, not a dict")
+    state = dict(json_part)
+    state.update({k[len(prefix) :]: data[k] for k in data if k.startswith(prefix)})
+    return state
+
+
+def save_run(
+    path: str | PathLike,
+    config: str,
+    thetas: NDArray,
+    records: dict[str, NDArray],
+    state: dict,
+    counters: dict,
+    arrays: dict[str, NDArray] | None = None,
+) -> Path:
+    """The one checkpoint of both loops: configuration, θ so far, history, state, counters.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The checkpoint.
+    config : str
+        The run's configuration (JSON).
+    thetas : ndarray, shape (U+1, ...)
+        θ before the first update and after each.
+    records : dict of str to ndarray
+        The history, one column (U,) per field.
+    state : dict
+        The method's (or learner's) ``state()``.
+    counters : dict
+        JSON-able counters of the loop (rollouts used, noisy requests, steps).
+    arrays : dict of str to ndarray, optional
+        Further arrays of the loop (e.g. the trajectory so far).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    json_part, state_arrays = split_state(state, "state/")
+    meta = {"config": config, "state": json_part, "counters": counters,
+            "history": list(records)}  # fmt: skip
+    columns = {f"history/{k}": np.asarray(v, dtype=float) for k, v in records.items()}
+    return write_checkpoint(
+        path, meta, {"thetas": np.asarray(thetas), **columns, **state_arrays, **(arrays or {})}
+    )
+
+
+def load_run(
+    path: str | PathLike, config: str, what: str, theta_shape: tuple[int, ...]
+) -> tuple[NDArray, dict[str, NDArray], dict, dict, dict[str, NDArray]]:
+    """Read a checkpoint of :func:`save_run` of this configuration, checked.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The checkpoint.
+    config : str
+        The configuration (JSON) of the run that resumes it.
+    what : str
+        What a configuration is made of, for the error.
+    theta_shape : tuple of int
+        The shape of one θ.
+
+    Returns
+    -------
+    thetas : ndarray, shape (U+1, ...)
+    records : dict of str to ndarray, each (U,)
+    state : dict
+        The method's or learner's state.
+    counters : dict
+    data : dict of str to ndarray
+        The whole archive (for the loop's own arrays).
+
+    Raises
+    ------
+    FileFormatError
+        A damaged checkpoint, naming the file and what is wrong.
+    """
+    file = npz_path(path)
+    data, meta = read_checkpoint(file, config, what)
+    try:
+        thetas = np.asarray(data["thetas"], dtype=float)
+        n = thetas.shape[0] - 1
+        if thetas.shape[1:] != tuple(theta_shape) or n < 0 or not np.all(np.isfinite(thetas)):
+            raise ValueError(
+                f"thetas has shape {thetas.shape}; finite (U+1, {', '.join(map(str, theta_shape))})"
+                " expected"
+            )
+        records = history_columns(data, meta["history"], n)
+        if "seconds" not in records:
+            raise KeyError("history/seconds")
+        state = join_state(data, meta["state"], "state/")
+        counters = meta["counters"]
+        if not isinstance(counters, dict):
+            raise TypeError(f"the counters are {counters!r:.80}, not a dict")
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise FileFormatError(f"checkpoint {file} is damaged: {exc!r}") from None
+    return thetas, records, state, counters, data

@@ -11,17 +11,20 @@ is given) except these options:
 - ``randn``: the standard normal draws come from the adapter's own Generator (seeded by
   ``seed``), so the same seed gives the same run and the global ``numpy.random`` state
   is neither used nor changed (``seed`` of ``cma`` is then ``nan``, "do nothing");
-- ``verbose = -9``: no printing and no files (output only).
+- ``verbose = -10``, ``verb_log = 0``: no printing, no files written or read.
 
-``cma``'s own termination criteria (``es.stop()``) are not applied: the loop stops at
-its rollout budget.
+``stop()`` reports ``cma``'s own termination criteria (``es.stop()``: ``tolfun``,
+``tolx``, ``tolflatfitness`` ... with its reference thresholds), which
+:func:`fepg.train.optimize` honours, as pycma's ``optimize`` does.
 
-``CMAES`` has no ``state()`` or ``load_state(state)``: ``cma`` saves its strategy only by
-pickle, which fepg neither writes nor reads. :func:`fepg.train.optimize` checkpoints it
-by *replay* instead: the checkpoint records every population asked and the costs told,
-and a resumed run re-asks a new ``CMAES`` of the same settings and seed and tells it the
-recorded costs, without a rollout (the run is deterministic given its seed and the
-costs); an ask that is not the recorded one bit for bit is refused.
+``cma`` saves its strategy only by pickle, which fepg neither writes nor reads. Instead
+:meth:`CMAES.state` records what rebuilds the strategy, as ``cma``'s ``feed_for_resume``
+does: every population asked and the costs told, with the Generator's state. A
+:meth:`~CMAES.load_state` makes a fresh strategy of the same settings, resets its
+Generator to its start, and asks and tells it the recorded populations again (no
+rollout); each re-asked population must equal the recorded one bit for bit (the run is
+deterministic given its seed and the costs), and the Generator must end in the recorded
+state, else the state is refused. Rebuilding costs one ask and tell per update so far.
 """
 
 from __future__ import annotations
@@ -31,15 +34,17 @@ from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike
 from fepg.sde.checks import count, positive
+from fepg.tasks import ParameterRollouts
 
-from ._ask_tell import generator, start, told
+from ._ask_tell import generator, rng_state, set_rng_state, start, told
+from ._method import MethodBase
 
 __all__ = ["CMAES"]
 
 _INSTALL = 'CMAES needs the package "cma": pip install "fepg[family]" (or pip install cma)'
 
 
-class CMAES:
+class CMAES(MethodBase):
     """CMA-ES of the ``cma`` package on the ask/tell interface (module docstring).
 
     Parameters
@@ -74,18 +79,30 @@ class CMAES:
             raise ImportError(_INSTALL) from None
         mu, _ = start(theta0, 1.0)
         sigma0 = positive(std0, "std0")
-        rng = generator(seed)
+        self._rng = generator(seed)
+        self._rng_start = rng_state(self._rng)
+        self._cma = cma
+        self._theta0 = mu
+        self._popsize = None if n_rollouts is None else count(n_rollouts, "n_rollouts", minimum=2)
+        self.std0 = sigma0
+        self._es = self._strategy()
+        self.n_rollouts = int(self._es.popsize)
+        self.n_params = int(mu.size)
+        self._populations: list[NDArray[np.float64]] = []
+        self._costs: list[NDArray[np.float64]] = []
+
+    def _strategy(self):
+        """A fresh ``cma.CMAEvolutionStrategy`` of these settings drawing from ``_rng``."""
+        rng = self._rng
 
         def randn(*shape: int) -> NDArray[np.float64]:
             return rng.standard_normal(shape)
 
-        options = {"seed": np.nan, "randn": randn, "verbose": -9}
-        if n_rollouts is not None:
-            options["popsize"] = count(n_rollouts, "n_rollouts", minimum=2)
-        self._es = cma.CMAEvolutionStrategy(mu.tolist(), sigma0, options)
-        self.n_rollouts = int(self._es.popsize)
-        self.n_params = int(mu.size)
-        self.std0 = sigma0
+        # verbose <= -10: quiet, and no options read from a signals file in the cwd
+        options = {"seed": np.nan, "randn": randn, "verbose": -10, "verb_log": 0}
+        if self._popsize is not None:
+            options["popsize"] = self._popsize
+        return self._cma.CMAEvolutionStrategy(self._theta0.tolist(), self.std0, options)
 
     def __repr__(self) -> str:
         return f"CMAES(n_rollouts={self.n_rollouts}, std0={self.std0})"
@@ -95,32 +112,81 @@ class CMAES:
         """The distribution mean m, shape (P,) (a copy)."""
         return np.array(self._es.mean, dtype=float)
 
-    def ask(self) -> NDArray[np.float64]:
-        """The population.
+    def _ask(self) -> ParameterRollouts:
+        """The population, K parameter vectors (K, P) to roll out."""
+        return ParameterRollouts(np.array(self._es.ask(), dtype=float))
+
+    def _tell(self, request: ParameterRollouts, costs: ArrayLike) -> dict[str, float]:
+        """``cma``'s update from the costs of the population of the last ask.
+
+        Returns ``"std"``: σ times the root mean square of the coordinate scales
+        (``cma``'s ``sigma * stds``).
+        """
+        th, c = told(request, costs, self.n_rollouts, self.n_params)
+        self._es.tell(list(th), c.tolist())
+        self._es.stop()  # cma counts flat-fitness iterations inside stop(): call it per tell
+        self._populations.append(th.copy())
+        self._costs.append(c.copy())
+        return {"std": float(np.sqrt(np.mean(np.asarray(self._es.stds, dtype=float) ** 2)))}
+
+    def stop(self) -> str | None:
+        """``cma``'s termination criteria met, e.g. ``"tolfun=1e-11"``; None while none is.
 
         Returns
         -------
-        ndarray, shape (K, P)
-            K parameter vectors to roll out.
+        str or None
         """
-        return np.array(self._es.ask(), dtype=float)
+        met = self._es.stop(check=False)
+        return ", ".join(f"{k}={v}" for k, v in met.items()) or None
 
-    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
-        """``cma``'s update from the costs of the population of the last :meth:`ask`.
+    def _state(self) -> dict:
+        """What rebuilds the strategy (module docstring), without pickle.
+
+        Returns
+        -------
+        dict
+            ``"populations"`` (U, K, P) and ``"costs"`` (U, K) of every update, and
+            ``"rng"``, the Generator's ``bit_generator.state``.
+        """
+        k, p = self.n_rollouts, self.n_params
+        return {
+            "populations": np.array(self._populations).reshape(-1, k, p),
+            "costs": np.array(self._costs).reshape(-1, k),
+            "rng": rng_state(self._rng),
+        }
+
+    def _load_state(self, state: dict) -> None:
+        """Rebuild the strategy from a :meth:`state` of a CMAES of the same settings.
 
         Parameters
         ----------
-        thetas : array_like, shape (K, P)
-            The population evaluated.
-        costs : array_like, shape (K,)
-            Their rollouts' total costs.
-
-        Returns
-        -------
-        dict of str to float
-            ``"std"``: σ times the root mean square of the coordinate scales (``cma``'s
-            ``sigma * stds``).
+        state : dict
+            ``"populations"`` (U, K, P), ``"costs"`` (U, K), ``"rng"``.
         """
-        th, c = told(thetas, costs, self.n_rollouts, self.n_params)
-        self._es.tell(list(th), c.tolist())
-        return {"std": float(np.sqrt(np.mean(np.asarray(self._es.stds, dtype=float) ** 2)))}
+        k, p = self.n_rollouts, self.n_params
+        pops = np.asarray(state.get("populations"), dtype=float)
+        costs = np.asarray(state.get("costs"), dtype=float)
+        u = pops.shape[0] if pops.ndim == 3 else -1
+        if pops.shape != (u, k, p) or costs.shape != (u, k):
+            raise ValueError(
+                f"state['populations'] and state['costs'] must have shapes (U, {k}, {p}) and "
+                f"(U, {k}), got {pops.shape} and {costs.shape}"
+            )
+        if not (np.all(np.isfinite(pops)) and np.all(np.isfinite(costs))):
+            raise ValueError("state['populations'] and state['costs'] must be finite")
+        set_rng_state(self._rng, self._rng_start)
+        self._es = self._strategy()
+        self._populations, self._costs, self._pending = [], [], None
+        for i in range(u):
+            asked = np.array(self._es.ask(), dtype=float)
+            if asked.shape != pops[i].shape or asked.tobytes() != pops[i].tobytes():
+                raise ValueError(
+                    f"state['populations'][{i}] is not what this CMAES asks at update {i}: the "
+                    "state is of other settings, another seed or was altered"
+                )
+            self._es.tell(list(asked), costs[i].tolist())
+            self._es.stop()
+            self._populations.append(asked)
+            self._costs.append(costs[i].copy())
+        if rng_state(self._rng) != state.get("rng"):
+            raise ValueError("state['rng'] is not the Generator's state after the recorded updates")

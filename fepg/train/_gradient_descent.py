@@ -5,78 +5,42 @@ action space: they need K noisy rollouts *at one θ*, with the Girsanov score of
 (a :class:`fepg.tasks.Batch`), not one rollout per sampled θ. :class:`GradientDescent`
 puts such an estimator and a step rule on the same ask/tell interface as the
 parameter-space methods, so :func:`fepg.train.optimize` runs every method of the family.
-Its :meth:`~GradientDescent.ask` returns a :class:`Rollouts` request instead of an array:
+Its :meth:`~GradientDescent.ask` returns
 
-- ``Rollouts("actions", θ (1, P), K)``: K noisy rollouts at θ, answered with the task's
-  ``rollouts(theta, seed, n_rollouts=K)`` (a Batch); one per update;
-- ``Rollouts("noiseless", θ (1, P), 1)``: the noiseless cost at θ (a line search's trial,
-  or its starting cost), answered with ``[task.noiseless_cost(theta)]``; counted as a
-  rollout (regime (b) of the harness).
+- :class:`fepg.tasks.NoisyRollouts` (θ, K): K noisy rollouts at θ, answered with the
+  task's ``rollouts(theta, seed, n_rollouts=K)`` (a Batch); one per update;
+- :class:`fepg.tasks.NoiselessCosts` (θ (1, P)): the noiseless cost at θ (a line search's
+  trial, or its starting cost), answered with ``[task.noiseless_cost(theta)]``; counted
+  as a rollout.
 
 The update is exactly that of :func:`fepg.train.train`: θ ← step(θ, ∇̂) with the
 estimate ∇̂ = estimator(cost, score, cost_grad) of the batch — the likelihood ratio
 ∇̂ = (1/K) Σ_i (L_i − b_i) ∇log p_θ(τ_i) (Williams 1992, with the baseline b of
 :class:`~fepg.gradients.LikelihoodRatio`), or the free energy's exp(−ρL)-weighted average of
-the scores (the free-energy paper, DESIGN.md §5) — and, for :class:`FixedStep`,
+the scores (the free-energy paper, Theorem 1) — and, for :class:`FixedStep`,
 θ' = θ − α/(1 + decay·i) ∇̂; for :class:`LineSearch` the parabolic search along −∇̂/‖∇̂‖ on
-the noiseless cost. Default step: ``FixedStep(1.0)`` (α has the scale of the problem:
-tune it). With the same seed,
-estimator, step rule and K, ``optimize(GradientDescent(...), task, ...)`` makes the same
-updates as ``train(...)`` (tested).
+the noiseless cost. Default step: ``LineSearch()`` (it finds the problem's scale itself;
+a :class:`FixedStep` α has the scale of the problem and must be tuned).
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable, Generator
-from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.gradients import GradientEstimate
 from fepg.sde.checks import count, finite_array
+from fepg.tasks import NoiselessCosts, NoisyRollouts, Request
 
 from ._ask_tell import state_array
-from ._loop import FixedStep, checked_estimate
+from ._method import ask_tell_error
+from ._steps import LineSearch, checked_estimate
 
-__all__ = ["REQUEST_KINDS", "GradientDescent", "Rollouts"]
-
-REQUEST_KINDS: tuple[str, ...] = ("actions", "noiseless")
-"""What a :class:`Rollouts` request can ask of a task."""
-
-
-@dataclass(frozen=True)
-class Rollouts:
-    """A request for rollouts that is not one rollout per row of an array.
-
-    Attributes
-    ----------
-    kind : {"actions", "noiseless"}
-        ``"actions"``: ``n_rollouts`` noisy rollouts of the task's own (action-space)
-        exploration at the one θ of ``thetas``, answered with a :class:`fepg.tasks.Batch`;
-        ``"noiseless"``: the noiseless cost of every row of ``thetas``, answered with an
-        array (M,).
-    thetas : ndarray, shape (M, P)
-        The parameters (M = 1 for ``"actions"``).
-    n_rollouts : int
-        The rollouts the answer costs (K for ``"actions"``, M for ``"noiseless"``).
-    """
-
-    kind: Literal["actions", "noiseless"]
-    thetas: NDArray[np.float64]
-    n_rollouts: int
-
-    def __post_init__(self) -> None:
-        if self.kind not in REQUEST_KINDS:
-            raise ValueError(f"kind must be one of {REQUEST_KINDS}, got {self.kind!r}")
-        th = finite_array(self.thetas, "thetas")
-        if th.ndim != 2 or (self.kind == "actions" and th.shape[0] != 1):
-            rows = "1" if self.kind == "actions" else "M"
-            raise ValueError(f"thetas must have shape ({rows}, P), got shape {th.shape}")
-        object.__setattr__(self, "thetas", th)
-        object.__setattr__(self, "n_rollouts", count(self.n_rollouts, "n_rollouts"))
+__all__ = ["GradientDescent"]
 
 
 class GradientDescent:
@@ -93,7 +57,7 @@ class GradientDescent:
         K >= 1 noisy rollouts per update.
     step : FixedStep or LineSearch, optional
         The step rule (it needs a ``search`` generator, as both have); default
-        ``FixedStep(1.0)``. A :class:`LineSearch` asks for the noiseless cost at θ₀ and
+        ``LineSearch()``. A :class:`LineSearch` asks for the noiseless cost at θ₀ and
         at each trial point, each counted as a rollout.
 
     Attributes
@@ -116,7 +80,7 @@ class GradientDescent:
             raise TypeError(
                 f"estimator must be callable (cost, score, cost_grad), got {estimator!r}"
             )
-        step = FixedStep(1.0) if step is None else step
+        step = LineSearch() if step is None else step
         if not (callable(getattr(step, "init", None)) and callable(getattr(step, "search", None))):
             raise TypeError(
                 f"step must be a step rule with init() and search() (FixedStep(α), "
@@ -139,7 +103,7 @@ class GradientDescent:
         """(Re)build the coroutine from θ, the step rule's state and the cost at θ."""
         self._boundary = True  # the pending request is the first of an update
         self._protocol = self._updates(self._state, self._cost)
-        self._request: Rollouts = next(self._protocol)
+        self._request: Request = next(self._protocol)
 
     def __repr__(self) -> str:
         return (
@@ -199,26 +163,43 @@ class GradientDescent:
         """The current θ, shape (P,) (a copy)."""
         return self._theta.copy()
 
-    def ask(self) -> Rollouts:
+    @property
+    def asks(self) -> tuple[type[Request], ...]:
+        """:class:`fepg.tasks.NoisyRollouts`, and :class:`fepg.tasks.NoiselessCosts` for a
+        step rule that evaluates costs (:class:`LineSearch`)."""
+        if getattr(self.step, "uses_noiseless_cost", True):
+            return (NoisyRollouts, NoiselessCosts)
+        return (NoisyRollouts,)
+
+    def stop(self) -> str | None:
+        """No termination criterion of its own: it runs until the budget is spent.
+
+        Returns
+        -------
+        None
+        """
+        return None
+
+    def ask(self) -> Request:
         """The rollouts wanted next (the same request until it is told).
 
         Returns
         -------
-        Rollouts
-            ``"actions"`` (K noisy rollouts at θ) or ``"noiseless"`` (a cost to evaluate).
+        NoisyRollouts or NoiselessCosts
+            K noisy rollouts at θ, or a noiseless cost to evaluate.
         """
         return self._request
 
-    def tell(self, request: Rollouts, answer: Any) -> dict[str, float] | None:
+    def tell(self, request: Request, answer: Any) -> dict[str, float] | None:
         """Hand over the task's answer to the last :meth:`ask`.
 
         Parameters
         ----------
-        request : Rollouts
+        request : NoisyRollouts or NoiselessCosts
             The request answered (that of the last :meth:`ask`).
         answer : Batch or array_like, shape (M,)
-            A :class:`fepg.tasks.Batch` of K rollouts for ``"actions"``; the noiseless
-            costs for ``"noiseless"``.
+            A :class:`fepg.tasks.Batch` of K rollouts for :class:`~fepg.tasks.NoisyRollouts`;
+            the noiseless costs for :class:`~fepg.tasks.NoiselessCosts`.
 
         Returns
         -------
@@ -228,16 +209,25 @@ class GradientDescent:
             needs evaluations.
         """
         if request is not self._request:
-            raise ValueError("tell() must answer the request of the last ask()")
-        if request.kind == "actions":
+            raise ask_tell_error(self, "with a request that is not the one of the last ask()")
+        if isinstance(request, NoisyRollouts):
             missing = [a for a in ("cost", "score", "cost_grad") if not hasattr(answer, a)]
             if missing:
                 raise TypeError(
-                    f"the answer to an 'actions' request must be a fepg.tasks.Batch, got a "
+                    f"the answer to a NoisyRollouts request must be a fepg.tasks.Batch, got a "
                     f"{type(answer).__name__} without {missing}"
                 )
+            k = np.shape(answer.cost)
+            if k != (request.n_rollouts,):
+                raise ValueError(
+                    f"the answer holds costs of shape {k}; the request asked for "
+                    f"{request.n_rollouts} rollouts"
+                )
         else:
-            answer = finite_array(answer, "answer")
+            # +inf is a trial the budget could not pay for (fepg.train.optimize): no better
+            answer = np.asarray(answer, dtype=float)
+            if np.isnan(answer).any() or (answer == -np.inf).any():
+                raise ValueError("answer: noiseless costs must be numbers or +inf, got NaN or -inf")
             if answer.shape != (request.n_rollouts,):
                 raise ValueError(
                     f"answer must hold {request.n_rollouts} noiseless costs, got shape "
@@ -247,22 +237,22 @@ class GradientDescent:
         self._request = self._protocol.send(answer)
         return self._info
 
-    def _updates(self, state: dict, cost: float | None) -> Generator[Rollouts, Any, None]:
+    def _updates(self, state: dict, cost: float | None) -> Generator[Request, Any, None]:
         """The method as a coroutine from θ, the step state and the cost at θ: yields
         requests, is sent their answers."""
         if cost is None and getattr(self.step, "uses_noiseless_cost", True):
-            cost = float((yield Rollouts("noiseless", self._theta[None], 1))[0])
+            cost = float((yield NoiselessCosts(self._theta[None]))[0])
             self._cost = cost
         while True:
             self._boundary = True
-            batch = yield Rollouts("actions", self._theta[None], self.n_rollouts)
+            batch = yield NoisyRollouts(self._theta, self.n_rollouts)
             self._boundary = False
             estimate = checked_estimate(self.estimator, batch, self._theta.shape)
             search = self.step.search(state, self._theta, estimate.gradient, cost)
             try:
                 trial = next(search)
                 while True:
-                    answer = yield Rollouts("noiseless", np.asarray(trial)[None], 1)
+                    answer = yield NoiselessCosts(np.asarray(trial)[None])
                     trial = search.send(float(answer[0]))
             except StopIteration as stop:
                 theta, state, step_size, new_cost = stop.value

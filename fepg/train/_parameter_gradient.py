@@ -21,13 +21,15 @@ from numpy.typing import ArrayLike, NDArray
 from fepg.gradients import PGPE
 from fepg.sde import SeedLike
 from fepg.sde.checks import count, nonnegative, positive
+from fepg.tasks import ParameterRollouts
 
 from ._ask_tell import generator, min_std_bound, rng_state, set_rng_state, start, state_array, told
+from ._method import MethodBase
 
 __all__ = ["ParameterGradient"]
 
 
-class ParameterGradient:
+class ParameterGradient(MethodBase):
     """PGPE's gradient of the smoothed cost, followed with a (decaying) fixed step.
 
     Parameters
@@ -100,7 +102,7 @@ class ParameterGradient:
         """σ, shape (P,) (a copy)."""
         return self._std.copy()
 
-    def state(self) -> dict:
+    def _state(self) -> dict:
         """The method's state, without pickle: arrays and JSON-able values.
 
         Returns
@@ -112,7 +114,7 @@ class ParameterGradient:
         return {"mean": self.mean, "std": self.std, "updates": self._updates,
                 "rng": rng_state(self._rng)}  # fmt: skip
 
-    def load_state(self, state: dict) -> None:
+    def _load_state(self, state: dict) -> None:
         """Continue from a state of :meth:`state` (of a method of the same settings).
 
         Parameters
@@ -128,7 +130,7 @@ class ParameterGradient:
         set_rng_state(self._rng, state.get("rng"))
         self._mean, self._std, self._updates = mean, std, updates
 
-    def ask(self) -> NDArray[np.float64]:
+    def _ask(self) -> ParameterRollouts:
         """θ_i = μ + σ ∘ ε_i (symmetric: μ + σ ∘ ε_i, then μ − σ ∘ ε_i).
 
         Returns
@@ -139,15 +141,18 @@ class ParameterGradient:
         p = self._mean.size
         if self.estimator.symmetric:
             eps = self._rng.standard_normal((self.n_rollouts // 2, p))
-            return np.vstack([self._mean + self._std * eps, self._mean - self._std * eps])
-        return self._mean + self._std * self._rng.standard_normal((self.n_rollouts, p))
+            plus, minus = self._mean + self._std * eps, self._mean - self._std * eps
+            return ParameterRollouts(np.vstack([plus, minus]))
+        return ParameterRollouts(
+            self._mean + self._std * self._rng.standard_normal((self.n_rollouts, p))
+        )
 
-    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
+    def _tell(self, request: ParameterRollouts, costs: ArrayLike) -> dict[str, float]:
         """One gradient step (module docstring); ε is recovered from ``thetas``.
 
         Parameters
         ----------
-        thetas : array_like, shape (K, P)
+        request : ParameterRollouts
             The parameters evaluated (symmetric: the + rows, then the − rows).
         costs : array_like, shape (K,)
             Their rollouts' total costs.
@@ -158,7 +163,7 @@ class ParameterGradient:
             ``"step_size"`` (α_i), ``"grad_norm"`` (‖g_μ‖) and ``"std"`` (root mean
             square of σ).
         """
-        th, c = told(thetas, costs, self.n_rollouts, self._mean.size)
+        th, c = told(request, costs, self.n_rollouts, self._mean.size)
         if self.estimator.symmetric:
             half = self.n_rollouts // 2
             eps = (th[:half] - th[half:]) / (2 * self._std)

@@ -1,4 +1,4 @@
-r"""PI2 (Theodorou, Buchli & Schaal 2010), step-based, and its loop :func:`optimize_steps`.
+r"""PI2 (Theodorou, Buchli & Schaal 2010), the step-based method of the family.
 
 Theodorou, Buchli & Schaal, "A generalized path integral control approach to
 reinforcement learning", JMLR 11 (2010), Table 1. The policy is u_t = g_tᵀ(θ + ε_t)
@@ -14,19 +14,20 @@ step t of every rollout i. From the per-step costs C_{i,t} of K rollouts::
 
 with h = 10 (the reference implementation's exponent; dmpbbo's eliteness) and the
 paper's weighting by the number of remaining steps N − t. The projection
-M_{i,t} = g_t g_tᵀ / (g_tᵀ g_t) is the identity here: for one gain (P = 1, u = k s)
-it is 1 wherever s_t ≠ 0, and for several parameters the caller's basis would be
-needed, which this interface does not pass (the update is then the unprojected PI2
-average). The per-basis activation weights of the paper's time average are 1 (one
-"basis", the state).
+M_{i,t} = g_tᵀ (g_t g_tᵀ)⁺ g_t projects the exploration on the span of the rows g_t
+through which θ enters the controls at step t (for one row, g_t g_tᵀ / (g_tᵀ g_t), the
+paper's M_t): the task passes them with the costs (:class:`fepg.tasks.StepCosts`
+``basis``; for a movement primitive the rows of G(s_t) at the transformation system).
+Without a basis (one gain, P = 1, u = k s: M = 1 wherever s_t ≠ 0) it is the identity.
+The per-basis activation weights of the paper's time average are 1.
 
-Ask/tell. PI2 asks for one θ and K rollouts with per-step parameters:
-``ask() -> thetas (K, N, P)``, θ_{i,t} = θ + ε_{i,t}; it is told their per-step costs,
-``tell(thetas (K, N, P), step_costs (K, N))`` (the index t of a step cost is that of the
-control it charges, the terminal cost in the last column), and recovers
-ε_{i,t} = θ_{i,t} − θ. :func:`optimize_steps` runs it on a task with
-``step_costs(thetas (K, N, P), seed) -> (K, N)``
-(:meth:`fepg.tasks.LinearQuadraticTask.step_costs`).
+Ask/tell. PI2 asks for one θ and K rollouts with per-step parameters,
+:class:`fepg.tasks.StepRollouts` (θ_{i,t} = θ + ε_{i,t}, shape (K, N, P)); it is told
+their per-step costs and basis (:class:`fepg.tasks.StepCosts`: the index t of a step
+cost is that of the control it charges, a terminal cost in the last column), and
+recovers ε_{i,t} = θ_{i,t} − θ. Tasks answer it with ``step_rollouts(thetas, seed)``
+(:meth:`fepg.tasks.LinearQuadraticTask.step_rollouts`,
+:meth:`fepg.tasks.PrimitiveTask.step_rollouts`).
 
 Defaults: h = 10, λ = 1 (σ fixed, as the paper), K = 10 rollouts per update (a setting
 of this package), min_std = 0.
@@ -39,19 +40,17 @@ expectation.
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike
 from fepg.sde.checks import count, finite_array, positive
+from fepg.tasks import StepCosts, StepRollouts
 
 from ._ask_tell import DiagonalSearch, eliteness_value, generator, min_std_bound, start
-from ._optimize import optimize
-from ._result import LearningResult
 
-__all__ = ["PI2", "optimize_steps", "pi2_weights"]
+__all__ = ["PI2", "pi2_weights", "projected_exploration"]
 
 
 def pi2_weights(step_costs: ArrayLike, eliteness: float) -> NDArray[np.float64]:
@@ -78,6 +77,30 @@ def pi2_weights(step_costs: ArrayLike, eliteness: float) -> NDArray[np.float64]:
     w = (x == 0).astype(float) if math.isinf(eliteness) else np.exp(-eliteness * x)
     w[:, flat] = 1.0
     return w / w.sum(axis=0)
+
+
+def projected_exploration(eps: ArrayLike, basis: ArrayLike | None) -> NDArray[np.float64]:
+    """M_{i,t} ε_{i,t}: each step's exploration projected on the span of its basis rows.
+
+    Parameters
+    ----------
+    eps : array_like, shape (K, N, P)
+        The exploration ε_{i,t}.
+    basis : array_like, shape (K, N, r, P), or None
+        The rows g_{i,t}; None: no projection.
+
+    Returns
+    -------
+    ndarray, shape (K, N, P)
+        g_tᵀ (g_t g_tᵀ)⁺ g_t ε_{i,t} (zero where g_t = 0).
+    """
+    e = np.asarray(eps, dtype=float)
+    if basis is None:
+        return e
+    g = np.asarray(basis, dtype=float)
+    # g⁺ g is the orthogonal projector on the row space of g; pinv handles rank r' < r
+    proj = np.linalg.pinv(g) @ g  # (K, N, P, P)
+    return np.einsum("ktpq,ktq->ktp", proj, e)
 
 
 class PI2(DiagonalSearch):
@@ -134,46 +157,36 @@ class PI2(DiagonalSearch):
             f"eliteness={self.eliteness}, decay={self.decay}, min_std={self.min_std.tolist()})"
         )
 
-    def ask(self) -> NDArray[np.float64]:
-        """Per-step parameters θ_{i,t} = θ + σ ∘ ξ_{i,t}, ξ ~ N(0, I).
+    asks = (StepRollouts,)
 
-        Returns
-        -------
-        ndarray, shape (K, N, P)
-            The parameters of every rollout and step.
-        """
+    def _ask(self) -> StepRollouts:
+        """Per-step parameters θ_{i,t} = θ + σ ∘ ξ_{i,t}, ξ ~ N(0, I), shape (K, N, P)."""
         xi = self._rng.standard_normal((self.n_rollouts, self.n_steps, self.n_params))
-        return self._mean + xi * self._std
+        return StepRollouts(self._mean + xi * self._std)
 
-    def tell(self, thetas: ArrayLike, step_costs: ArrayLike) -> dict[str, float]:
-        """The PI2 update from the per-step costs of the last ask's rollouts.
+    def _tell(self, request: StepRollouts, answer: StepCosts) -> dict[str, float]:
+        """The PI2 update from the per-step costs (and basis) of the last ask's rollouts.
 
-        Parameters
-        ----------
-        thetas : array_like, shape (K, N, P)
-            The per-step parameters evaluated (ε_{i,t} = θ_{i,t} − θ).
-        step_costs : array_like, shape (K, N)
-            C_{i,t}, each rollout's cost of step t.
-
-        Returns
-        -------
-        dict of str to float
-            ``"std"`` (root mean square of σ), ``"step_norm"`` (``|δθ|``) and ``"ess"``
-            (the mean over steps of 1 / Σ_i P_{i,t}²).
+        Returns ``"std"`` (root mean square of σ), ``"step_norm"`` (``|δθ|``) and
+        ``"ess"`` (the mean over steps of 1 / Σ_i P_{i,t}²).
         """
         shape = (self.n_rollouts, self.n_steps, self.n_params)
-        th = finite_array(thetas, "thetas")
+        th = request.thetas
         if th.shape != shape:
             raise ValueError(
                 f"thetas must have shape {shape} (n_rollouts, n_steps, P), got shape {th.shape}"
             )
-        c = finite_array(step_costs, "step_costs")
+        if not isinstance(answer, StepCosts):
+            raise TypeError(
+                f"PI2 is told a fepg.tasks.StepCosts (costs and basis), got {type(answer).__name__}"
+            )
+        c = finite_array(answer.costs, "costs")
         if c.shape != shape[:2]:
             raise ValueError(
-                f"step_costs must have shape {shape[:2]} (n_rollouts, n_steps), got shape {c.shape}"
+                f"costs must have shape {shape[:2]} (n_rollouts, n_steps), got shape {c.shape}"
             )
         w = pi2_weights(c, self.eliteness)  # (K, N)
-        eps = th - self._mean
+        eps = projected_exploration(th - self._mean, answer.basis)
         per_step = np.einsum("kt,ktp->tp", w, eps)  # δθ_t, (N, P)
         step = self._time_weights @ per_step
         self._mean = self._mean + step
@@ -183,45 +196,3 @@ class PI2(DiagonalSearch):
             "step_norm": float(np.linalg.norm(step)),
             "ess": float(np.mean(1.0 / (w**2).sum(axis=0))),
         }
-
-
-def optimize_steps(
-    method: PI2,
-    task: Any,
-    *,
-    max_rollouts: int,
-    seed: SeedLike = None,
-    monitor: bool = True,
-) -> LearningResult:
-    """Run a step-based method (:class:`PI2`) on a task until the rollout budget is spent.
-
-    :func:`fepg.train.optimize` runs PI2 as any other method; this is that call, with a
-    check that the method is a PI2. Each update asks for K rollouts
-    of per-step parameters, has the task roll them out
-    (``task.step_costs(thetas (K, N, P), seed) -> (K, N)``, update i with the child ``i``
-    of ``root_seed(seed)``) and tells the method the per-step costs.
-
-    Parameters
-    ----------
-    method : PI2
-        The method (its own ``seed`` draws the exploration).
-    task : object
-        With ``step_costs(thetas, seed)``; ``noiseless_cost(theta)`` is used when present
-        (e.g. :class:`fepg.tasks.LinearQuadraticTask`).
-    max_rollouts : int
-        >= 0; stop before an update would exceed this many rollouts.
-    seed : int, Generator, SeedSequence or None
-        The task's noise.
-    monitor : bool
-        Record ``task.noiseless_cost(method.mean)`` after each update (not counted).
-
-    Returns
-    -------
-    LearningResult
-        ``thetas`` (U+1, P), ``costs`` (U,) the monitored cost, ``history`` with the
-        keys of :func:`fepg.train.optimize` (``"mean_cost"``: the batch mean of the
-        rollouts' total costs) and the method's diagnostics.
-    """
-    if not isinstance(method, PI2):
-        raise TypeError(f"method must be a fepg.train.PI2, got {type(method).__name__}")
-    return optimize(method, task, max_rollouts=max_rollouts, seed=seed, monitor=monitor)

@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike
 from fepg.sde.checks import positive
+from fepg.tasks import ParameterRollouts
 
 from ._ask_tell import GaussianSearch, eliteness_value, min_std_bound, told
 
@@ -140,12 +141,12 @@ class PIBB(GaussianSearch):
             f"covariance={self.covariance!r})"
         )
 
-    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
+    def _tell(self, request: ParameterRollouts, costs: ArrayLike) -> dict[str, float]:
         """Reward-weighted averaging and the covariance update (module docstring).
 
         Parameters
         ----------
-        thetas : array_like, shape (K, P)
+        request : ParameterRollouts
             The samples evaluated.
         costs : array_like, shape (K,)
             Their rollouts' total costs.
@@ -156,7 +157,7 @@ class PIBB(GaussianSearch):
             ``"std"`` (root mean square of the new standard deviations) and ``"ess"``
             (1 / Σ w_i², the effective number of samples).
         """
-        th, c = told(thetas, costs, self.n_rollouts, self.n_params)
+        th, c = told(request, costs, self.n_rollouts, self.n_params)
         w = pibb_weights(c, self.eliteness)
         mean = w @ th
         if self.covariance_update == "decay":

@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde import SeedLike
 from fepg.sde.checks import count
+from fepg.tasks import ParameterRollouts
 
 from ._ask_tell import (
     DiagonalSearch,
@@ -117,7 +118,7 @@ class PoWER(DiagonalSearch):
             f"std_update={self.std_update!r}, min_std={self.min_std.tolist()})"
         )
 
-    def state(self) -> dict:
+    def _state(self) -> dict:
         """The method's state, without pickle: arrays and JSON-able values.
 
         Returns
@@ -129,12 +130,12 @@ class PoWER(DiagonalSearch):
         """
         k, p = self.n_rollouts, self.n_params
         return {
-            **super().state(),
+            **super()._state(),
             "pool_thetas": np.array([t for t, _ in self._pool]).reshape(-1, k, p),
             "pool_costs": np.array([c for _, c in self._pool]).reshape(-1, k),
         }
 
-    def load_state(self, state: dict) -> None:
+    def _load_state(self, state: dict) -> None:
         """Continue from a state of :meth:`state` (of a method of the same settings).
 
         Parameters
@@ -147,10 +148,10 @@ class PoWER(DiagonalSearch):
         b = int(np.shape(state.get("pool_costs", np.zeros((0, k))))[0])
         pool_th = state_array(state, "pool_thetas", (b, k, p))
         pool_c = state_array(state, "pool_costs", (b, k))
-        super().load_state(state)
+        super()._load_state(state)
         self._pool = list(zip(pool_th, pool_c, strict=True))
 
-    def ask(self) -> NDArray[np.float64]:
+    def _ask(self) -> ParameterRollouts:
         """K samples θ_i = μ + σ ∘ ε_i.
 
         Returns
@@ -159,14 +160,14 @@ class PoWER(DiagonalSearch):
             K parameter vectors to roll out.
         """
         eps = self._rng.standard_normal((self.n_rollouts, self.n_params))
-        return self._mean + eps * self._std
+        return ParameterRollouts(self._mean + eps * self._std)
 
-    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
+    def _tell(self, request: ParameterRollouts, costs: ArrayLike) -> dict[str, float]:
         """Add the batch to the pool and take the reward-weighted step (module docstring).
 
         Parameters
         ----------
-        thetas : array_like, shape (K, P)
+        request : ParameterRollouts
             The samples evaluated.
         costs : array_like, shape (K,)
             Their rollouts' total costs.
@@ -177,7 +178,7 @@ class PoWER(DiagonalSearch):
             ``"std"`` (root mean square of σ after the update), ``"ess"`` (1 / Σ w_j²
             of the normalised weights) and ``"pool"`` (samples in the pool).
         """
-        th, c = told(thetas, costs, self.n_rollouts, self.n_params)
+        th, c = told(request, costs, self.n_rollouts, self.n_params)
         self._pool.append((th, c))
         if self.memory is not None:
             del self._pool[: max(0, len(self._pool) - self.memory)]

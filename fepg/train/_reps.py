@@ -62,6 +62,7 @@ from scipy.special import xlogy
 
 from fepg.sde import SeedLike
 from fepg.sde.checks import finite_array, positive
+from fepg.tasks import ParameterRollouts
 
 from ._ask_tell import GaussianSearch, min_std_bound, told
 
@@ -186,12 +187,12 @@ class EpisodicREPS(GaussianSearch):
             f"min_std={self.min_std.tolist()}, covariance={self.covariance!r})"
         )
 
-    def tell(self, thetas: ArrayLike, costs: ArrayLike) -> dict[str, float]:
+    def _tell(self, request: ParameterRollouts, costs: ArrayLike) -> dict[str, float]:
         """The KL-bounded weights and the weighted maximum-likelihood Gaussian.
 
         Parameters
         ----------
-        thetas : array_like, shape (K, P)
+        request : ParameterRollouts
             The samples evaluated.
         costs : array_like, shape (K,)
             Their rollouts' total costs.
@@ -203,7 +204,7 @@ class EpisodicREPS(GaussianSearch):
             ``"kl"`` (KL(w ‖ uniform), at most ε up to the optimiser's tolerance) and
             ``"ess"`` (1 / Σ w_i²).
         """
-        th, c = told(thetas, costs, self.n_rollouts, self.n_params)
+        th, c = told(request, costs, self.n_rollouts, self.n_params)
         w, eta = reps_weights(c, self.epsilon)
         mean = w @ th
         dev = th - mean

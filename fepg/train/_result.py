@@ -8,7 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["LearningResult"]
+__all__ = ["STOP_REASONS", "DivergedError", "LearningResult"]
+
+STOP_REASONS: tuple[str, ...] = ("budget", "method", "callback", "interrupted", "diverged")
+"""Why a run ended: the first word of :attr:`LearningResult.stopped`."""
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,12 @@ class LearningResult:
         The trajectory (the whole ongoing one, or the last episode's).
     controls : ndarray, shape (N, m), optional
         The controls applied along ``states``.
+    stopped : str
+        Why the run ended: ``"budget"`` (the rollouts or steps given were spent),
+        ``"method: <reason>"`` (the method's own stop criterion), ``"callback"`` (the
+        callback returned True), ``"interrupted"`` (KeyboardInterrupt; the checkpoint,
+        if any, holds the last update) or ``"diverged: <what>"`` (the result of a
+        :class:`DivergedError`).
     """
 
     thetas: NDArray[np.float64]
@@ -44,6 +53,7 @@ class LearningResult:
     tracking: NDArray[np.float64] | None = None
     states: NDArray[np.float64] | None = None
     controls: NDArray[np.float64] | None = None
+    stopped: str = "budget"
 
     @property
     def theta(self) -> NDArray[np.float64]:
@@ -62,10 +72,32 @@ class LearningResult:
         return int(r[-1]) if r is not None and len(r) else 0
 
     @property
+    def steps(self) -> int:
+        """Time steps simulated in all (system or SDE steps; 0 before the first update)."""
+        s = self.history.get("steps")
+        return int(s[-1]) if s is not None and len(s) else 0
+
+    @property
     def seconds(self) -> float:
         """Wall time of the run (0 before the first update)."""
         s = self.history.get("seconds")
         return float(s[-1]) if s is not None and len(s) else 0.0
+
+
+class DivergedError(FloatingPointError):
+    """A learning run diverged (a rollout or the state became NaN or inf).
+
+    Parameters
+    ----------
+    message : str
+        Where it happened and what to change.
+    result : LearningResult
+        The run up to its last good update, with ``stopped = "diverged: ..."``.
+    """
+
+    def __init__(self, message: str, result: LearningResult) -> None:
+        super().__init__(message)
+        self.result = result
 
 
 class History:
@@ -80,6 +112,11 @@ class History:
         record.setdefault("seconds", time.perf_counter() - self._start)
         for name, value in record.items():
             self._lists.setdefault(name, []).append(value)
+
+    @property
+    def n(self) -> int:
+        """The number of records so far."""
+        return len(self._lists["seconds"]) if "seconds" in self._lists else 0
 
     def restore(self, columns: dict[str, NDArray[np.float64]]) -> None:
         """Append a checkpoint's records (each column (U,), ``seconds`` among them) and
