@@ -25,8 +25,14 @@ import sys
 
 import numpy as np
 
-FIELD_MAP: dict[str, str] = {}
-"""BEFORE name -> AFTER name; empty until the new API renames something."""
+FIELD_MAP: dict[str, str] = {
+    # train's history column of the noiseless cost of the mean: optimize's name (train is
+    # optimize(GradientDescent(...)) now). Only the train_* cases had "noiseless_cost"
+    # (optimize's cases had "cost" before too). "history/metric", no longer recorded by
+    # train, is computed by capture_after.py and stored under its old name.
+    "history/noiseless_cost": "history/cost",
+}
+"""BEFORE name -> AFTER name (the redesign's renames)."""
 
 TOLERANCE = 1e-12
 TINY = np.finfo(float).tiny

@@ -96,37 +96,13 @@ class _Bar:
         self.bar.close()
 
 
-class _Reporting:
-    """An ask/tell method that moves the bar after every update (same asks, same tells);
-    ``state()`` and ``load_state(state)`` are the method's, where it has them (else
-    :func:`fepg.train.optimize` resumes it by replay)."""
+def _report(bar: _Bar, per_rollout: int) -> Callable[[int, Any, dict], None]:
+    """The optimize callback that moves the bar after every update."""
 
-    def __init__(self, method: Any, bar: _Bar, per_rollout: int) -> None:
-        self.method, self.bar, self.per, self.used = method, bar, per_rollout, 0
+    def callback(update: int, theta: Any, record: dict) -> None:
+        bar.to(record["rollouts"] * per_rollout, record["mean_cost"])
 
-    def __repr__(self) -> str:
-        return repr(self.method)
-
-    def __getattr__(self, name):
-        if name in ("state", "load_state"):
-            return getattr(self.__dict__["method"], name)
-        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
-
-    @property
-    def mean(self):
-        return self.method.mean
-
-    def ask(self):
-        return self.method.ask()
-
-    def tell(self, asked, answer):
-        info = self.method.tell(asked, answer)
-        cost = getattr(answer, "cost", answer)
-        self.used += int(np.shape(cost)[0]) if np.ndim(cost) else 1
-        if info is not None:
-            totals = np.atleast_1d(cost).reshape(np.shape(cost)[0] if np.ndim(cost) else 1, -1)
-            self.bar.to(self.used * self.per, float(totals.sum(1).mean()))
-        return info
+    return callback
 
 
 class _CountingFeatures:
@@ -191,7 +167,7 @@ def _run_primitive(task_name, slug, recipe, budget, seed, out, resume, executor,
         seed=seed,
         checkpoint=checkpoint,
         executor=executor,
-        callback=lambda u, th, r: bar.to(r["rollouts"], r["noiseless_cost"]),
+        callback=lambda u, th, r: bar.to(r["rollouts"], r["cost"]),
     )
     history = {k: v for k, v in result.history.items() if k != "seconds"}
     used = int(history["rollouts"][-1]) if len(history["rollouts"]) else 0
@@ -229,8 +205,9 @@ def _run_family(task_name, recipe, budget, seed, out, resume, bar):
         method = spec.make(theta0, setting, seed)
     per = EPISODE if name == "arm" else 1
     result = optimize(
-        _Reporting(method, bar, per),
+        method,
         task,
+        callback=_report(bar, per),
         max_rollouts=budget // per,
         seed=seed,
         checkpoint=_fresh_checkpoint(out, resume),
@@ -357,8 +334,9 @@ def _run_lq(recipe, budget, seed, out, resume, bar):
         estimator, theta0, n_rollouts=s["n_rollouts"], step=FixedStep(s["step"], decay=s["decay"])
     )
     result = optimize(
-        _Reporting(method, bar, 1),
+        method,
         lq,
+        callback=_report(bar, 1),
         max_rollouts=budget,
         seed=seed,
         checkpoint=_fresh_checkpoint(out, resume),
@@ -489,12 +467,11 @@ def check(args: argparse.Namespace) -> None:
             f"--steps does not apply to {args.method} on {args.task}: its budget "
             f"counts {recipe.unit}; give --rollouts B"
         )
-    if (args.workers > 1 or args.scheduler) and recipe.loop != "train":
+    if args.workers > 1 or args.scheduler:
         raise UsageError(
-            f"--workers/--scheduler apply to the gradient methods run by "
-            f"fepg.train.train (free-energy, likelihood-ratio on via-point and "
-            f"rhythmic), not to {args.method} on {args.task}, which runs "
-            "serially"
+            f"--workers/--scheduler do not apply to one run of {args.method} on {args.task}: "
+            "its rollouts are one vectorised pass (or one serial trajectory), which gains "
+            "nothing from more processes; use them with fepg compare, which runs many at once"
         )
     if args.resume:
         if not resumable(recipe):
