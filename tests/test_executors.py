@@ -1,12 +1,15 @@
 """``executor=``: serial, a process pool and a Dask cluster give the same bits; failures surface.
 
-A ``distributed.LocalCluster`` of 2 worker processes is started once for the module. Every
-call that could hang on a dead worker runs under a deadline (:func:`within`).
+A ``distributed.LocalCluster`` of 2 worker processes is started once for the module, and one
+more for each test that kills workers or restarts the cluster. Every call that could hang on
+a dead worker runs under a deadline (:func:`within`).
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
+import importlib
 import logging
 import os
 import re
@@ -21,6 +24,7 @@ from fepg.sde import BLOCK_PATHS, ExecutorError, JumpDiffusion, NonFiniteError, 
 from fepg.sde.examples import merton_jump_diffusion
 
 distributed = pytest.importorskip("distributed")
+dask = pytest.importorskip("dask")
 
 DEADLINE = 60.0
 MERTON = merton_jump_diffusion(0.1, 0.3, 1.5, -0.05, 0.2)  # lambdas inside: cloudpickle
@@ -40,21 +44,59 @@ def within(fn, seconds=DEADLINE):
         runner.shutdown(wait=False)
 
 
+@contextlib.contextmanager
+def local_cluster():
+    """A Client of a new LocalCluster of 2 worker processes, fepg imported on both.
+
+    The workers import fepg before any test's deadline starts (under load that alone
+    takes seconds). The cluster never takes a nanny for lost: a LocalCluster closes the
+    nanny of a worker for good when, distributed.deploy.lost-worker-timeout (15 s) after
+    that worker was removed, no worker of its name is connected, and the tests that kill
+    workers or restart the cluster count on the nannies to bring them back. (Under load,
+    the timer of a worker killed in one test fired during the next test's
+    client.restart(), while the workers were away, and left the cluster no worker: every
+    later Dask call of the module hung until its deadline.)
+    """
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": "1h"}):
+        cluster = distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            # no dashboard; its HTTP server on a free port, not on 8787, which another
+            # cluster (this module's, a user's) may hold: that is a warning
+            scheduler_kwargs={"dashboard_address": ":0"},
+            silence_logs=logging.CRITICAL,
+        )
+        dask_client = distributed.Client(cluster)
+        try:
+            dask_client.wait_for_workers(2, timeout=DEADLINE)
+            dask_client.run(importlib.import_module, "fepg.train")
+            yield dask_client
+        finally:
+            dask_client.close()
+            cluster.close()
+
+
 @pytest.fixture(scope="module")
 def client():
-    cluster = distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=None,
-        silence_logs=logging.CRITICAL,
-    )
-    dask_client = distributed.Client(cluster)
-    try:
+    """The cluster of the tests that leave it as they found it."""
+    with local_cluster() as dask_client:
         yield dask_client
-    finally:
-        dask_client.close()
-        cluster.close()
+
+
+@pytest.fixture
+def own_client():
+    """A cluster of the test's own, for a test that kills workers or restarts the cluster.
+
+    What such a test leaves behind must not reach the others: under load, chunks of the
+    restart test were still running on both workers when the next test began (the
+    restart may resubmit them, and a worker cannot stop a running task once its future
+    is cancelled), and that test's Dask run waited for them; also workers still
+    starting, or a nanny the cluster closed.
+    """
+    with local_cluster() as dask_client:
+        yield dask_client
 
 
 @pytest.fixture(scope="module")
@@ -149,7 +191,8 @@ def test_a_killed_pool_worker_raises_naming_its_block_and_does_not_hang():
                                     executor=broken))  # fmt: skip
 
 
-def test_a_killed_dask_worker_raises_naming_its_block_and_the_cluster_recovers(client):
+def test_a_killed_dask_worker_raises_naming_its_block_and_the_cluster_recovers(own_client):
+    client = own_client
     x0 = np.ones((6 * BLOCK_PATHS, 1))
     x0[4 * BLOCK_PATHS + 5] = SENTINEL
     with pytest.raises(ExecutorError, match=r"paths 4096\.\.5119 \(block 4\).*KilledWorker"):
@@ -162,7 +205,8 @@ def test_a_killed_dask_worker_raises_naming_its_block_and_the_cluster_recovers(c
     assert np.array_equal(fine.x, simulate(MERTON, [1.0], GRID, 3000, seed=2).x)
 
 
-def test_a_cluster_restarted_mid_run_gives_an_error_or_the_right_result(client):
+def test_a_cluster_restarted_mid_run_gives_an_error_or_the_right_result(own_client):
+    client = own_client
     client.wait_for_workers(2, timeout=DEADLINE)
     outcome = {}
 
