@@ -52,7 +52,7 @@ Not here: PI2 (step-based; it needs per-step costs, which only the LQ task has â
 Run:  python benchmarks/bench_family.py --jobs 2 --plot benchmarks/results   (full)
       python benchmarks/bench_family.py --scheduler tcp://10.0.0.5:8786   (a Dask cluster)
       python benchmarks/bench_family.py --quick       (smoke run, no file)
-      python benchmarks/bench_family.py --tasks "via point"   (one task)
+      python benchmarks/bench_family.py --tasks via-point   (one task)
 """
 
 from __future__ import annotations

@@ -14,8 +14,9 @@ gravity alone leaves it 0.3 rad off). ``--start pd+ff`` (``arm_tracking("pd+ff")
 the least-squares fit of the inverse-dynamics feedforward: a much stronger start, whose
 cost is already within 10x of TV-LQR's, so it measures the last stretch of learning.
 
-- PGSD: ``run_online`` with ``task.signed_derivative()`` (``SignedDerivative(S, Q, R, 5)``);
-- true-gradient PG: the same loop with ``task.model_gradient()`` (``ModelGradient(Q, R, 5)``:
+- PGSD: ``run_online`` with ``RecedingHorizon(task.signed_derivative())``
+  (``SignedDerivative(S, Q, R, 5)``);
+- true-gradient PG: the same learner with ``task.model_gradient()`` (``ModelGradient(Q, R, 5)``:
   exact closed-loop CasADi Jacobians in place of S: the paper's, whose Jacobians are taken
   "assuming we are following the policy θ"); "(open loop)": ``closed_loop=False``, the
   open-loop ∂s/∂u;
@@ -23,11 +24,11 @@ cost is already within 10x of TV-LQR's, so it measures the last stretch of learn
 - TV-LQR: ``tracking_lqr`` about the 4-lap reference ``task.targets(n_steps)`` and
   feedforward ``task.feedforward(times)`` with the exact linearisation (R_lqr = 1e-6 I):
   the model-based lower bound;
-- REINFORCE with resets to observed states (``run_reinforce(..., resets=True)``: parameter
-  noise, K = 8 episodes of 50 steps per update, restarted from the ongoing nominal
-  trajectory's current state);
-- REINFORCE without resets (``run_reinforce_online``): the K = 8 episodes of 50 steps are
-  consecutive pieces of the one ongoing trajectory, each with its own perturbed θ.
+- REINFORCE with resets to observed states (``run_online`` with ``Reinforce(...,
+  resets=True)``: parameter noise, K = 8 episodes of 50 steps per update, restarted from the
+  ongoing nominal trajectory's current state);
+- REINFORCE without resets (``run_online`` with ``OnlineReinforce``): the K = 8 episodes of
+  50 steps are consecutive pieces of the one ongoing trajectory, each with its own perturbed θ.
 
 Noise: each evaluation seed gives one torque-noise stream ξ, shared by every
 method (common random numbers: none of them explores). Step sizes: a factor-2
@@ -77,7 +78,7 @@ from scipy import stats  # noqa: E402
 from fepg.gradients import LikelihoodRatio, validate_sign_matrix  # noqa: E402
 from fepg.systems import closed_loop_rollout, multi_step_jacobians, tracking_lqr  # noqa: E402
 from fepg.tasks import ARM_SIGN_MATRIX, ARM_STARTS, arm_tracking  # noqa: E402
-from fepg.train import run_online, run_reinforce, run_reinforce_online  # noqa: E402
+from fepg.train import OnlineReinforce, RecedingHorizon, Reinforce, run_online  # noqa: E402
 
 S_ARM = ARM_SIGN_MATRIX
 R_LQR = np.full(2, 1e-6)
@@ -188,10 +189,8 @@ def learn(method: str, setting: tuple, n_steps: int, seed: int):
     task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
-            return run_online(
-                estimator(method), task, task.theta0, step_size=float(alpha), n_steps=n_steps,
-                seed=seed,
-            )  # fmt: skip
+            learner = RecedingHorizon(estimator(method), step_size=float(alpha))
+            return run_online(learner, task, task.theta0, n_steps=n_steps, seed=seed)
     except FloatingPointError:
         return None
     except ValueError as exc:  # θ overflowed: the controls became non-finite
@@ -214,11 +213,13 @@ def run_reinforce_resets(alpha: float, sigma: float, n_steps: int, seed: int):
     task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
-            rec = run_reinforce(
-                LikelihoodRatio(), task, task.theta0, step_size=float(alpha), sigma=sigma,
-                n_updates=n_steps // REINFORCE_STEPS, n_rollouts=REINFORCE_ROLLOUTS,
-                episode_steps=REINFORCE_STEPS, resets=True, seed=seed,
+            learner = Reinforce(
+                LikelihoodRatio(), step_size=float(alpha), exploration=sigma,
+                n_rollouts=REINFORCE_ROLLOUTS, episode_steps=REINFORCE_STEPS, resets=True,
             )  # fmt: skip
+            # n_steps // L updates, each of K + 1 rollouts of L steps (every step counted)
+            budget = (n_steps // REINFORCE_STEPS) * (REINFORCE_ROLLOUTS + 1) * REINFORCE_STEPS
+            rec = run_online(learner, task, task.theta0, n_steps=budget, seed=seed)
     except FloatingPointError:
         return None
     except ValueError as exc:  # non-finite controls or episode costs
@@ -235,11 +236,11 @@ def run_reinforce_no_resets(alpha: float, sigma: float, n_steps: int, seed: int)
     task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
-            rec = run_reinforce_online(
-                LikelihoodRatio(), task, task.theta0, step_size=float(alpha), sigma=sigma,
-                n_steps=n_steps, n_rollouts=REINFORCE_ROLLOUTS, episode_steps=REINFORCE_STEPS,
-                seed=seed,
+            learner = OnlineReinforce(
+                LikelihoodRatio(), step_size=float(alpha), exploration=sigma,
+                n_rollouts=REINFORCE_ROLLOUTS, episode_steps=REINFORCE_STEPS,
             )  # fmt: skip
+            rec = run_online(learner, task, task.theta0, n_steps=n_steps, seed=seed)
     except FloatingPointError:
         return None
     except ValueError as exc:  # non-finite controls or episode costs

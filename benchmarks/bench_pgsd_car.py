@@ -16,9 +16,9 @@ all +); H = 25.
 Methods, each online over 4 laps (1780 steps) from the PD controller θ_PD = ``task.theta0``
 (``CarFeatures.pd_theta``: kinematic feedforward + PD on the deviations):
 
-- PGSD: ``run_online`` with ``task.signed_derivative()`` (``SignedDerivative(S, Q, R, 25)``)
-  and the task's mask and control cost;
-- true-gradient PG: the same loop with ``task.model_gradient()`` (``ModelGradient(Q, R, 25)``:
+- PGSD: ``run_online`` with ``RecedingHorizon(task.signed_derivative())``
+  (``SignedDerivative(S, Q, R, 25)``) and the task's mask and control cost;
+- true-gradient PG: the same learner with ``task.model_gradient()`` (``ModelGradient(Q, R, 25)``:
   exact closed-loop CasADi Jacobians, including ∂φ/∂s of the policy, in place of S);
 - PD: θ_PD fixed (``task.rollout``);
 - TV-LQR (ref): ``tracking_lqr`` about the reference (e = 0, u = the kinematic
@@ -75,7 +75,7 @@ from fepg.systems import (  # noqa: E402
     tracking_lqr,
 )
 from fepg.tasks import CAR_SIGN_MATRIX, CAR_STATE_WEIGHTS, car_tracking  # noqa: E402
-from fepg.train import run_online  # noqa: E402
+from fepg.train import RecedingHorizon, run_online  # noqa: E402
 
 S_CAR = CAR_SIGN_MATRIX
 Q_CAR = CAR_STATE_WEIGHTS
@@ -165,10 +165,8 @@ def learn(method: str, alpha: float, n_steps: int, seed: int):
     task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
-            return run_online(
-                estimator(method), task, task.theta0, step_size=float(alpha), n_steps=n_steps,
-                seed=seed,
-            )  # fmt: skip
+            learner = RecedingHorizon(estimator(method), step_size=float(alpha))
+            return run_online(learner, task, task.theta0, n_steps=n_steps, seed=seed)
     except FloatingPointError:
         return None
     except ValueError as exc:  # θ overflowed: the controls became non-finite

@@ -1,6 +1,6 @@
 """fepg: continuous-time stochastic control and policy search.
 
-Subpackages, each importing only those above it (DESIGN.md §8)::
+Subpackages, each importing only those above it::
 
     fepg.sde          dx = F dt + C dw + h dP for K paths at once, every increment kept
                       simulate, JumpDiffusion, PoissonJumps, Paths, Noise, root_seed;
@@ -15,9 +15,9 @@ Subpackages, each importing only those above it (DESIGN.md §8)::
                       SignedDerivative, ModelGradient, validate_sign_matrix
     fepg.tasks        ready problems
                       via_point_task, rhythmic_task, arm_tracking, car_tracking, jump_task
-    fepg.train        every loop that moves θ, one LearningResult
-                      train (FixedStep, LineSearch), run_online, run_episodic,
-                      run_reinforce, run_reinforce_online, learn_jump
+    fepg.train        every method that moves θ, two loops, one LearningResult
+                      optimize (CEM, PIBB, CMAES, PI2, GradientDescent, ...), train,
+                      run_online (RecedingHorizon, Reinforce, JumpSignRule, ...)
     fepg.plot         figures of paths, primitives, sign validation and learning curves
     fepg.cli          the ``fepg`` command
 

@@ -60,7 +60,7 @@ from fepg.tasks import (
     rhythmic_task,
     via_point_task,
 )
-from fepg.train import FixedStep, jump_sign_update, learn_jump, train
+from fepg.train import FixedStep, JumpSignRule, run_online, train
 
 T = np.linspace(0.0, 1.0, 11)
 K = 10
@@ -720,15 +720,19 @@ CASES = [
         id="train-checkpoint-of-another-task",
     ),
     pytest.param(
-        lambda tmp: learn_jump(
-            jump_task(n_train=3, n_test=3), np.zeros(5), step_size=0.1, seed="7"
+        lambda tmp: run_online(
+            JumpSignRule(step_size=0.1),
+            jump_task(n_train=3, n_test=3),
+            np.zeros(5),
+            n_steps=3,
+            seed="7",
         ),
         TypeError,
         r"seed must be None, an int",
         id="train-jump-seed-string",
     ),
     pytest.param(
-        lambda tmp: jump_sign_update(np.zeros(5), np.ones(5), True, 0.1),
+        lambda tmp: JumpSignRule.update(np.zeros(5), np.ones(5), True, 0.1),
         ValueError,
         r"outcome must be -1, 0 or 1, got True",
         id="train-jump-outcome-bool",

@@ -26,12 +26,12 @@ def family():
 
 def test_serial_and_parallel_jobs_give_identical_results(family):
     jobs = [
-        ("free energy", "via point", 0, {"exploration": 5.0, "step": 15.0}, 40),
-        ("free energy, line search", "via point", 0, {"exploration": 5.0, "step": 100.0}, 40),
-        ("PI^BB", "via point", 1, {"std0": 300.0, "covariance_update": "decay"}, 40),
-        ("REPS", "rhythmic", 2, {"std0": 30.0, "epsilon": 0.5}, 30),
-        ("CMA-ES", "arm", 3, {"std0": 0.3}, 20 * family.EPISODE),
-        ("PGSD (online)", "arm", 3, {"step": 0.2}, 300),
+        ("free-energy-fixed", "via-point", 0, {"exploration": 5.0, "step_size": 15.0}, 40),
+        ("free-energy-line-search", "via-point", 0, {"exploration": 5.0, "step_size": 100.0}, 40),
+        ("pibb", "via-point", 1, {"exploration": 300.0, "covariance_update": "decay"}, 40),
+        ("reps", "rhythmic", 2, {"exploration": 30.0, "epsilon": 0.5}, 30),
+        ("cmaes", "arm", 3, {"exploration": 0.3}, 20 * family.EPISODE),
+        ("pgsd", "arm", 3, {"step_size": 0.2}, 300),
     ]
     serial = family.run_jobs(jobs)
     with ProcessPoolExecutor(2) as pool:
@@ -51,7 +51,8 @@ def test_every_method_applies_to_its_tasks_with_six_settings(family):
         for task, settings in spec.grids.items():
             assert task in family.TASKS
             assert len(settings) == 6, (name, task)  # the same tuning effort for everyone
-    gradient = {"free energy", "likelihood ratio", "PI^BB", "CEM", "REPS", "PoWER", "PGPE"}
+    gradient = {"free-energy-fixed", "likelihood-ratio-fixed", "pibb", "cem", "reps", "power",
+                "pgpe"}  # fmt: skip
     for name in gradient:
         assert set(family.METHODS[name].grids) == set(family.TASKS)
 
@@ -80,13 +81,13 @@ def test_quick_mode_runs(tmp_path):
 # the run diverges on purpose: numpy's overflow warnings are expected
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_a_diverging_run_is_reported_not_raised(family):
-    used, metrics, _ = family.run_job(("PGSD (online)", "arm", 0, {"step": 1000.0}, 300))
+    used, metrics, _ = family.run_job(("pgsd", "arm", 0, {"step_size": 1000.0}, 300))
     assert metrics[-1] == np.inf and used[-1] == 300
     assert family.to_threshold(used, metrics, 300) == (300.0, False)
 
 
 def test_the_harness_shows_a_progress_bar_over_its_jobs_when_asked(family, capsys):
-    jobs = [("PI^BB", "via point", 1, {"std0": 300.0, "covariance_update": "decay"}, 20)] * 2
+    jobs = [("pibb", "via-point", 1, {"exploration": 300.0, "covariance_update": "decay"}, 20)] * 2
     family.run_jobs(jobs, progress=True)
     assert "harness" in capsys.readouterr().err
     family.run_jobs(jobs)

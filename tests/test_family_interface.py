@@ -232,11 +232,13 @@ def test_the_lq_task_answers_action_space_requests():
 
 def test_pgsd_on_a_task_without_a_sign_matrix_is_refused():
     from fepg.tasks import arm_tracking
-    from fepg.train import run_online
+    from fepg.train import RecedingHorizon, run_online
 
     arm = arm_tracking("pd")
     with pytest.raises(TypeError, match="no sign matrix"):
-        run_online(arm.signed_derivative(), VIA, arm.theta0, step_size=0.1, n_steps=10)
+        run_online(
+            RecedingHorizon(arm.signed_derivative(), step_size=0.1), VIA, arm.theta0, n_steps=10
+        )
 
 
 def test_optimize_shows_a_progress_bar_only_when_asked(capsys):

@@ -32,9 +32,6 @@ from fepg.train import (
     ParameterGradient,
     PoWER,
     optimize,
-    pi2_weights,
-    pibb_weights,
-    reps_weights,
 )
 
 TASK = linear_quadratic_task()
@@ -43,7 +40,7 @@ TOL = 0.15 * abs(K_STAR)
 SEEDS = range(10)
 
 # name: (make(seed) -> method, rollout budget). Ranking methods start at k0 = 0 with
-# std0 = 1; the gradient method at k0 = −0.5 (near k = 0, the edge of closed-loop
+# exploration = 1; the gradient method at k0 = −0.5 (near k = 0, the edge of closed-loop
 # stability a + b k = 1, the sampled gradient is too large and noisy for a fixed step).
 METHODS = {
     "CEM": (
@@ -214,17 +211,17 @@ def test_pibb_at_zero_temperature_returns_the_best_sample():
     costs = np.array([3.0, 1.0, 2.0, 5.0, 4.0, 6.0])
     pibb.tell(request, costs)
     np.testing.assert_array_equal(pibb.mean, request.thetas[1])
-    np.testing.assert_array_equal(pibb_weights(costs, math.inf), np.eye(6)[1])
+    np.testing.assert_array_equal(PIBB.weights(costs, math.inf), np.eye(6)[1])
     # the limit: h = 1e3 gives the best sample to within exp(−h / 5)
-    np.testing.assert_allclose(pibb_weights(costs, 1e3), np.eye(6)[1], atol=1e-80)
-    np.testing.assert_array_equal(pibb_weights(np.ones(4), 10.0), np.full(4, 0.25))
+    np.testing.assert_allclose(PIBB.weights(costs, 1e3), np.eye(6)[1], atol=1e-80)
+    np.testing.assert_array_equal(PIBB.weights(np.ones(4), 10.0), np.full(4, 0.25))
 
 
 # REPS guarantees KL(w ‖ uniform) <= ε exactly, for the KL as it computes it (the
 # fepg.train._reps module docstring): (1/K) Σ_i φ(K w_i), φ(t) = t log t − t + 1, by
 # t log1p(t − 1) − (t − 1) where |t − 1| <= 1/2. kl_to_uniform repeats those operations,
-# so its value is the one reps_weights compared with ε, bit for bit.
-REPS_LOG_ETA_TOL = 1e-10  # reps_weights' stated tolerance: log(η_hi / η_lo) <= 1e-10
+# so its value is the one EpisodicREPS.weights compared with ε, bit for bit.
+REPS_LOG_ETA_TOL = 1e-10  # EpisodicREPS.weights' stated tolerance: log(η_hi / η_lo) <= 1e-10
 U = np.finfo(float).eps / 2  # the unit round-off
 
 
@@ -243,7 +240,7 @@ def kl_to_uniform(w):
 def reps_active_tolerance(w, costs, eta, kl):
     """tol with KL(w ‖ q) >= ε (1 − tol) wherever the bound binds.
 
-    reps_weights returns the weights at η_hi of a bisection bracket [η_lo, η_hi] with
+    EpisodicREPS.weights returns the weights at η_hi of a bisection bracket [η_lo, η_hi] with
     KL(w_lo) > ε >= KL(w_hi) as computed and log(η_hi / η_lo) <= REPS_LOG_ETA_TOL. Along
     log η the exact KL falls with slope s = Var_w(J) / (η² KL) (dKL/dβ = β Var_w(J),
     β = 1/η); over a bracket that narrow s is constant to far better than the factor 2
@@ -273,7 +270,7 @@ def test_reps_with_a_vanishing_bound_does_not_move(epsilon):
     costs = np.random.default_rng(4).exponential(size=20)
     info = tell_samples(reps, thetas, costs)
     assert info["kl"] <= epsilon  # exactly: the bisection keeps the computed KL <= ε
-    w, eta = reps_weights(costs, epsilon)
+    w, eta = EpisodicREPS.weights(costs, epsilon)
     assert kl_to_uniform(w) == info["kl"] and eta == info["eta"]
     assert info["kl"] >= epsilon * (1 - reps_active_tolerance(w, costs, eta, info["kl"]))
     # the factor covers the exact KL's excess over the computed one (δ above, < 1e-8)
@@ -287,7 +284,7 @@ def test_reps_weights_meet_the_kl_bound(epsilon):
     rng = np.random.default_rng(int(epsilon * 100))
     for _ in range(20):
         costs = rng.lognormal(size=30)
-        w, eta = reps_weights(costs, epsilon)
+        w, eta = EpisodicREPS.weights(costs, epsilon)
         kl = kl_to_uniform(w)
         assert kl <= epsilon
         # the bound binds (ε < log 30) and is met to the solver's tolerance
@@ -295,7 +292,7 @@ def test_reps_weights_meet_the_kl_bound(epsilon):
         np.testing.assert_allclose(w.sum(), 1.0)
         boltzmann = np.exp(-(costs - costs.min()) / eta)
         np.testing.assert_allclose(w, boltzmann / boltzmann.sum(), rtol=1e-9)
-    w, eta = reps_weights([1.0, 2.0, 3.0], 5.0)  # ε >= log 3: greedy
+    w, eta = EpisodicREPS.weights([1.0, 2.0, 3.0], 5.0)  # ε >= log 3: greedy
     np.testing.assert_array_equal(w, [1.0, 0.0, 0.0])
     assert eta == 0.0
 
@@ -325,14 +322,14 @@ def test_reps_weights_never_exceed_the_kl_bound():
         k = int(rng.integers(2, 201))
         costs = random_costs(rng, k)
         epsilon = 10 ** rng.uniform(-12, 0)
-        w, eta = reps_weights(costs, epsilon)
+        w, eta = EpisodicREPS.weights(costs, epsilon)
         kl = kl_to_uniform(w)
         assert kl <= epsilon, (k, epsilon, kl)
         assert w.sum() == pytest.approx(1.0, abs=k * U * 4)
         if 0 < eta < math.inf and eta > 1e-12 * np.ptp(costs):  # the bisection's answer
             assert kl >= epsilon * (1 - reps_active_tolerance(w, costs, eta, kl)), (k, epsilon)
     # below any bracket: uniform weights, KL 0
-    w, eta = reps_weights([0.0, 1.0, 2.0], 1e-300)
+    w, eta = EpisodicREPS.weights([0.0, 1.0, 2.0], 1e-300)
     assert kl_to_uniform(w) <= 1e-300
 
 
@@ -340,9 +337,9 @@ def test_reps_weights_never_exceed_the_kl_bound():
 
 
 BAD = [
-    (lambda: CEM([0.0], 0.0), "std0"),
-    (lambda: CEM([0.0], -1.0), "std0"),
-    (lambda: PIBB([0.0], [0.0]), "std0"),
+    (lambda: CEM([0.0], 0.0), "exploration"),
+    (lambda: CEM([0.0], -1.0), "exploration"),
+    (lambda: PIBB([0.0], [0.0]), "exploration"),
     (lambda: EpisodicREPS([0.0], 1.0, epsilon=0.0), "epsilon"),
     (lambda: EpisodicREPS([0.0], 1.0, epsilon=-0.1), "epsilon"),
     (lambda: CEM([0.0], 1.0, elite_fraction=0.0), "elite_fraction"),
@@ -355,7 +352,7 @@ BAD = [
     (lambda: PIBB([0.0], 1.0, covariance_update="shrink"), "covariance_update"),
     (lambda: CEM([0.0], 1.0, covariance="banded"), "covariance"),
     (lambda: CEM([[0.0]], 1.0), "theta0"),
-    (lambda: ParameterGradient(PGPE(), [0.0], 0.0, step_size=0.1), "std0"),
+    (lambda: ParameterGradient(PGPE(), [0.0], 0.0, step_size=0.1), "exploration"),
     (lambda: ParameterGradient(PGPE(), [0.0], 1.0, step_size=0.1, n_rollouts=1), "n_rollouts"),
     (
         lambda: ParameterGradient(PGPE(symmetric=True), [0.0], 1.0, step_size=0.1, n_rollouts=5),
@@ -387,7 +384,7 @@ def test_an_unknown_option_is_an_error_naming_it(make):
 
 def test_cma_settings_and_missing_package(monkeypatch):
     pytest.importorskip("cma")
-    with pytest.raises(ValueError, match="std0"):
+    with pytest.raises(ValueError, match="exploration"):
         CMAES([0.0], 0.0)
     with pytest.raises(ValueError, match="n_rollouts"):
         CMAES([0.0], 1.0, n_rollouts=1)
@@ -444,7 +441,7 @@ def test_lq_costs_are_the_rollouts_costs():
 
 
 # K = 100 per update, the n_b = 300 best of the last 5 updates' samples, h = 3, σ adapted
-# with a floor of 0.4; budget 6000 rollouts from k0 = 0, std0 = 1.
+# with a floor of 0.4; budget 6000 rollouts from k0 = 0, exploration = 1.
 def make_power(s):
     return PoWER(
         [0.0], 1.0, n_rollouts=100, n_best=300, eliteness=3.0, memory=5,
@@ -511,7 +508,7 @@ def test_power_adapts_the_exploration_by_the_same_weights():
     costs = np.array([5.0, 1.0, 3.0, 2.0, 6.0, 4.0])
     power.tell(request, costs)
     best = np.argsort(costs)[:4]
-    w = pibb_weights(costs[best], 10.0)
+    w = PIBB.weights(costs[best], 10.0)
     np.testing.assert_allclose(power.mean, w @ thetas[best], rtol=1e-14)
     expected = np.maximum(np.sqrt(w @ (thetas[best] - mu) ** 2), 0.2)
     np.testing.assert_allclose(power.std, expected, rtol=1e-14)
@@ -520,7 +517,7 @@ def test_power_adapts_the_exploration_by_the_same_weights():
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
-        ({"std0": 0.0}, "std0"),
+        ({"exploration": 0.0}, "exploration"),
         ({"n_rollouts": 0}, "n_rollouts"),
         ({"n_best": 0}, "n_best"),
         ({"eliteness": 0.0}, "eliteness"),
@@ -530,9 +527,9 @@ def test_power_adapts_the_exploration_by_the_same_weights():
     ],
 )
 def test_power_refuses_bad_settings(kwargs, name):
-    settings = {"std0": 1.0, **kwargs}
+    settings = {"exploration": 1.0, **kwargs}
     with pytest.raises(ValueError, match=name):
-        PoWER([0.0], settings.pop("std0"), **settings)
+        PoWER([0.0], settings.pop("exploration"), **settings)
     with pytest.raises(TypeError, match="elite"):
         PoWER([0.0], 1.0, elite=0.2)
 
@@ -555,16 +552,16 @@ def test_pi2_with_equal_costs_steps_by_the_time_averaged_mean_noise():
 
 def test_pi2_weights_are_the_normalised_exponential_of_the_cost_to_go():
     costs = np.random.default_rng(8).exponential(size=(7, 5))
-    w = pi2_weights(costs, 10.0)
+    w = PI2.weights(costs, 10.0)
     to_go = np.array([[row[t:].sum() for t in range(5)] for row in costs])
     for t in range(5):
-        np.testing.assert_allclose(w[:, t], pibb_weights(to_go[:, t], 10.0), rtol=1e-12)
-    greedy = pi2_weights(costs, math.inf)
+        np.testing.assert_allclose(w[:, t], PIBB.weights(to_go[:, t], 10.0), rtol=1e-12)
+    greedy = PI2.weights(costs, math.inf)
     np.testing.assert_array_equal(greedy, (to_go == to_go.min(0)).astype(float))
     # a step whose costs to go tie is uniform, the others are not affected
     tied = costs.copy()
     tied[:, -1] = 2.0
-    np.testing.assert_array_equal(pi2_weights(tied, 10.0)[:, -1], np.full(7, 1 / 7))
+    np.testing.assert_array_equal(PI2.weights(tied, 10.0)[:, -1], np.full(7, 1 / 7))
 
 
 def test_lq_step_costs_are_the_rollouts_with_per_step_gains():
@@ -602,7 +599,7 @@ def test_pi2_approaches_the_optimal_gain_on_nine_of_ten_seeds():
 @pytest.mark.parametrize(
     ("kwargs", "name"),
     [
-        ({"std0": 0.0}, "std0"),
+        ({"exploration": 0.0}, "exploration"),
         ({"n_steps": 0}, "n_steps"),
         ({"n_rollouts": 0}, "n_rollouts"),
         ({"eliteness": -1.0}, "eliteness"),
@@ -611,9 +608,9 @@ def test_pi2_approaches_the_optimal_gain_on_nine_of_ten_seeds():
     ],
 )
 def test_pi2_refuses_bad_settings(kwargs, name):
-    settings = {"std0": 1.0, "n_steps": 20, **kwargs}
+    settings = {"exploration": 1.0, "n_steps": 20, **kwargs}
     with pytest.raises(ValueError, match=name):
-        PI2([0.0], settings.pop("std0"), settings.pop("n_steps"), **settings)
+        PI2([0.0], settings.pop("exploration"), settings.pop("n_steps"), **settings)
     with pytest.raises(TypeError, match="elite"):
         PI2([0.0], 1.0, 20, elite=0.2)
     pi2 = PI2([0.0], 1.0, 20, n_rollouts=4)

@@ -66,7 +66,7 @@ def test_costs_check_their_input():
         VIA.primitive.deterministic_states_batch(VIA.t, np.zeros((0, P)))
 
 
-# Budget 200 deterministic rollouts from θ₀ = 0, std0 = 500 (θ of order 10³ reaches the
+# Budget 200 deterministic rollouts from θ₀ = 0, exploration = 500 (θ of order 10³ reaches the
 # via point): PI^BB K = 10 (dmpbbo's defaults otherwise), CEM K = 20 (ρ_e = 0.2), CMA-ES
 # cma's default λ = 4 + ⌊3 ln 10⌋ = 10. The initial noiseless via error is |y(t*) − p*|
 # ≈ 0.70; each must end below 10 % of it on at least 9 of seeds 0..9.

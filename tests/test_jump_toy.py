@@ -15,7 +15,15 @@ import pytest
 
 from fepg.systems import JUMP_FLIPPED, JUMP_SHORT, JUMP_SUCCESS, JumpToy
 from fepg.tasks import JumpTask, jump_success_rate, jump_task
-from fepg.train import LearningResult, jump_sign_update, learn_jump
+from fepg.train import JumpSignRule, LearningResult, run_online
+
+
+def train_jump(task, theta0, *, step_size, seed=None, states=None):
+    """One trial per training state (``states`` or the task's): n_steps = their number."""
+    n_steps = len(task.train_states if states is None else states)
+    return run_online(
+        JumpSignRule(step_size=step_size, states=states), task, theta0, n_steps=n_steps, seed=seed
+    )
 
 
 @pytest.fixture(scope="module")
@@ -32,7 +40,8 @@ def test_learns_to_jump_from_unseen_states(toy):
     theta0 = task.theta0
     np.testing.assert_array_equal(theta0, np.zeros(toy.n_features))
     base = jump_success_rate(toy, theta0, test, seed=2)
-    rec = learn_jump(task, theta0, step_size=0.002, seed=100)
+    rec = train_jump(task, theta0, step_size=0.002, seed=100)
+    assert rec.stopped == "budget" and rec.steps == 100 and rec.n_updates == 100
     learned = jump_success_rate(toy, rec.theta, test, seed=2)
     assert task.success_rate(rec.theta, seed=2) == learned
     assert isinstance(rec, LearningResult)
@@ -54,12 +63,12 @@ def test_learns_to_jump_from_unseen_states(toy):
 def test_reproducible(toy):
     task = jump_task(n_train=30, n_test=1, seed=5, toy=toy)
     np.testing.assert_array_equal(task.train_states, toy.sample_states(30, seed=5))
-    a = learn_jump(task, np.zeros(5), step_size=0.002, seed=1)
-    b = learn_jump(task, np.zeros(5), step_size=0.002, seed=1)
+    a = train_jump(task, np.zeros(5), step_size=0.002, seed=1)
+    b = train_jump(task, np.zeros(5), step_size=0.002, seed=1)
     np.testing.assert_array_equal(a.thetas, b.thetas)
     # states= overrides the task's training states
     other = JumpTask(toy, np.zeros((1, 4)), np.zeros((1, 4)))
-    c = learn_jump(other, np.zeros(5), states=task.train_states, step_size=0.002, seed=1)
+    c = train_jump(other, np.zeros(5), states=task.train_states, step_size=0.002, seed=1)
     np.testing.assert_array_equal(c.thetas, a.thetas)
     np.testing.assert_array_equal(toy.sample_states(4, seed=3), toy.sample_states(4, seed=3))
 
@@ -85,11 +94,13 @@ def test_sign_structure(toy):
 
 def test_sign_update_is_the_paper_rule(toy):
     theta, phi = np.array([0.1, 0.0, -0.2, 0.0, 0.3]), toy.features(toy.sample_states(1, seed=0)[0])
-    np.testing.assert_allclose(jump_sign_update(theta, phi, JUMP_SHORT, 0.5), theta - 0.5 * phi)
-    np.testing.assert_array_equal(jump_sign_update(theta, phi, JUMP_SUCCESS, 0.5), theta)
-    np.testing.assert_allclose(jump_sign_update(theta, phi, JUMP_FLIPPED, 0.5), theta + 0.5 * phi)
+    np.testing.assert_allclose(JumpSignRule.update(theta, phi, JUMP_SHORT, 0.5), theta - 0.5 * phi)
+    np.testing.assert_array_equal(JumpSignRule.update(theta, phi, JUMP_SUCCESS, 0.5), theta)
+    np.testing.assert_allclose(
+        JumpSignRule.update(theta, phi, JUMP_FLIPPED, 0.5), theta + 0.5 * phi
+    )
     # a "fell short" step lowers u on that state (shifts further back → more pitch)
-    assert jump_sign_update(theta, phi, JUMP_SHORT, 0.5) @ phi < theta @ phi
+    assert JumpSignRule.update(theta, phi, JUMP_SHORT, 0.5) @ phi < theta @ phi
 
 
 def test_features(toy):
@@ -107,15 +118,15 @@ def test_features(toy):
         (lambda t: t.features(np.full(4, np.nan)), "NaN"),
         (lambda t: t.peak_pitch(np.zeros((2, 4)), np.array([0.0, np.inf])), "u contains"),
         (lambda t: t.sample_states(0), "n must"),
-        (lambda t: learn_jump(zero_task(t), np.zeros(4), step_size=0.1), "theta"),
-        (lambda t: learn_jump(zero_task(t), np.zeros(5), step_size=-1.0), "step_size"),
+        (lambda t: train_jump(zero_task(t), np.zeros(4), step_size=0.1), "theta"),
+        (lambda t: train_jump(zero_task(t), np.zeros(5), step_size=-1.0), "step_size"),
         (
-            lambda t: learn_jump(zero_task(t), np.zeros(5), states=np.zeros(3), step_size=0.1),
+            lambda t: train_jump(zero_task(t), np.zeros(5), states=np.zeros(3), step_size=0.1),
             r"s must have shape \(4,\) or \(N, 4\)",
         ),
         (lambda t: jump_success_rate(t, np.full(5, np.nan), np.zeros((3, 4))), "NaN"),
-        (lambda t: jump_sign_update(np.zeros(5), np.zeros(4), 1, 0.1), "same shape"),
-        (lambda t: jump_sign_update(np.zeros(5), np.zeros(5), 2, 0.1), "outcome"),
+        (lambda t: JumpSignRule.update(np.zeros(5), np.zeros(4), 1, 0.1), "same shape"),
+        (lambda t: JumpSignRule.update(np.zeros(5), np.zeros(5), 2, 0.1), "outcome"),
         (lambda t: JumpToy(reach=-1.0), "reach"),
         (lambda t: JumpToy(u_noise=-0.1), "u_noise"),
         (lambda t: JumpToy(com_range=(0.1, 0.0)), "com_range"),
@@ -132,6 +143,11 @@ def zero_task(toy):
     return JumpTask(toy, np.zeros((3, 4)), np.zeros((3, 4)))
 
 
-def test_learn_jump_needs_a_jump_task(toy):
+def test_jump_sign_rule_needs_a_jump_task(toy):
     with pytest.raises(TypeError, match="task must be a JumpTask"):
-        learn_jump(toy, np.zeros(5), step_size=0.1)
+        run_online(JumpSignRule(step_size=0.1), toy, np.zeros(5), n_steps=1)
+
+
+def test_more_trials_than_training_states_are_refused(toy):
+    with pytest.raises(ValueError, match=r"n_steps: the jump has 3 training states, .* = 4"):
+        run_online(JumpSignRule(step_size=0.1), zero_task(toy), np.zeros(5), n_steps=4)

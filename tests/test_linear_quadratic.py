@@ -67,7 +67,7 @@ VARIANTS = {
     "terminal weight": {"q_final": 5.0},
     "negative b": {"b": -0.7, "a": 0.9},
     "one step": {"n_steps": 1},
-    "deterministic policy": {"sigma": 0.0},
+    "deterministic policy": {"exploration": 0.0},
 }
 
 
@@ -198,7 +198,7 @@ def test_cost_second_moments_and_step_costs_match_monte_carlo():
             se = s2[:, t].std(ddof=1) / np.sqrt(k_paths)
             z = (s2[:, t].mean() - m[t]) / se
             assert abs(z) <= N_SE, f"k = {k}: E[s_{t}²] z = {z:.2f}"
-        expected = g[:-1] * ((TASK.q + TASK.r * k**2) * m[:-1] + TASK.r * TASK.sigma**2)
+        expected = g[:-1] * ((TASK.q + TASK.r * k**2) * m[:-1] + TASK.r * TASK.exploration**2)
         expected[-1] += g[-1] * TASK.q_final * m[-1]
         se = r.step_costs.std(0, ddof=1) / np.sqrt(k_paths)
         z = (r.step_costs.mean(0) - expected) / se
@@ -219,10 +219,10 @@ def test_rollouts_shapes_scores_and_exact_replay():
     assert r.score.shape == (k_roll, 1) and r.cost.shape == (k_roll,)
     # the score is ∂/∂k log N(u; k s, σ²) = (u − k s) s / σ²
     s = r.states[:, :-1]
-    assert np.allclose(r.step_scores, (r.controls + 1.0 * s) * s / TASK.sigma**2)
+    assert np.allclose(r.step_scores, (r.controls + 1.0 * s) * s / TASK.exploration**2)
     # the dynamics and the discounted cost, step by step
     w = TASK.noise_std * r.noise.system
-    assert np.array_equal(r.disturbance, w) and r.exploration is r.noise.exploration
+    assert np.array_equal(r.disturbance, w) and r.eps is r.noise.eps
     assert np.allclose(r.states[:, 1:], TASK.a * s + TASK.b * r.controls + w)
     g = TASK.discount ** np.arange(n)
     direct = (g * (TASK.q * s**2 + TASK.r * r.controls**2)).sum(1)
@@ -232,7 +232,7 @@ def test_rollouts_shapes_scores_and_exact_replay():
     again = TASK.simulate(-1.0, k_roll, noise=r.noise)
     assert np.array_equal(again.states, r.states) and np.array_equal(again.step_costs, r.step_costs)
     other = TASK.simulate(-2.0, k_roll, seed=3)
-    assert np.array_equal(other.noise.exploration, r.noise.exploration)
+    assert np.array_equal(other.noise.eps, r.noise.eps)
     assert np.array_equal(other.states[:, 0], r.states[:, 0])
     assert not np.allclose(other.states[:, 1:], r.states[:, 1:])
     # one gain per rollout equals the rollouts at each gain
@@ -256,8 +256,8 @@ def test_rollouts_refuse_bad_input():
         TASK.simulate(-1.0, 0)
     with pytest.raises(ValueError, match=r"noise\.system"):
         LinearQuadraticNoise(np.zeros((2, 3)), np.zeros((2, 4)), np.zeros(2))
-    with pytest.raises(ValueError, match="sigma > 0"):
-        _ = linear_quadratic_task(sigma=0.0).simulate(-1.0, 4, seed=0).step_scores
+    with pytest.raises(ValueError, match="exploration > 0"):
+        _ = linear_quadratic_task(exploration=0.0).simulate(-1.0, 4, seed=0).step_scores
 
 
 @pytest.mark.parametrize(
@@ -271,7 +271,7 @@ def test_rollouts_refuse_bad_input():
         ({"n_steps": 2.0}, "n_steps must"),
         ({"a": np.nan}, "a must"),
         ({"a": True}, "a must"),
-        ({"sigma": -0.1}, "sigma must"),
+        ({"exploration": -0.1}, "exploration must"),
         ({"start_std": -1.0}, "start_std must"),
         ({"horizon": 5}, "unknown settings"),
     ],

@@ -1,5 +1,6 @@
-"""``run_online(..., checkpoint=)`` and ``learn_jump(..., checkpoint=)``: a run interrupted
-(by an exception from inside, or by a smaller budget) and resumed gives, bit for bit, the
+"""``run_online(RecedingHorizon(...), ..., checkpoint=)`` and ``run_online(JumpSignRule(...),
+..., checkpoint=)``: a run interrupted (by KeyboardInterrupt from inside, which ends the run
+with ``stopped == "interrupted"``, or by a smaller budget) and resumed gives, bit for bit, the
 thetas, costs, states, controls and history (but the wall times) of one uninterrupted run;
 a checkpoint of another configuration, a damaged one and an unfixed seed are refused.
 ``closed_loop_rollout(..., prefix=)`` is what lets the trajectory continue mid-way."""
@@ -16,17 +17,24 @@ from numpy.testing import assert_array_equal
 from fepg.sde.files import FileFormatError, read_npz, write_npz
 from fepg.systems import JumpToy, TwoLinkArm, closed_loop_rollout
 from fepg.tasks import arm_tracking, car_tracking, jump_task
-from fepg.train import learn_jump, run_online
+from fepg.train import JumpSignRule, RecedingHorizon, run_online
 
 ARM, CAR = arm_tracking(), car_tracking()
 N, EVERY, STOP = 200, 50, 137  # interrupted at step 137: the checkpoint holds 100 steps
 
 
+LEARNER_OPTIONS = ("step_size", "exploration", "s0")
+
+
 def online(task=ARM, n_steps=N, **options):
-    """PGSD on the arm with exploration (or ``options``' estimator and settings)."""
+    """PGSD on the arm with exploration (or ``options``' estimator and settings): the
+    learner's options go to :class:`RecedingHorizon`, the rest to :func:`run_online`."""
     estimator = options.pop("estimator", task.signed_derivative())
     settings = {"step_size": 0.4, "seed": 3, "exploration": 0.01, **options}
-    return run_online(estimator, task, task.theta0, n_steps=n_steps, **settings)
+    learner = RecedingHorizon(
+        estimator, **{k: settings.pop(k) for k in LEARNER_OPTIONS if k in settings}
+    )
+    return run_online(learner, task, task.theta0, n_steps=n_steps, **settings)
 
 
 CASES = {
@@ -71,9 +79,10 @@ def test_online_run_interrupted_and_resumed_is_the_uninterrupted_run(case, tmp_p
     path = tmp_path / "online.npz"
     whole = online(task, **options)
     broken = dataclasses.replace(task, features=Interrupting(task.features, task.dt, STOP))
-    with pytest.raises(KeyboardInterrupt):
-        online(broken, checkpoint=path, checkpoint_every=EVERY, **options)
-    assert read_npz(path, kind="checkpoint")["controls"].shape[0] == STOP // EVERY * EVERY
+    interrupted = online(broken, checkpoint=path, checkpoint_every=EVERY, **options)
+    assert interrupted.stopped == "interrupted"
+    assert interrupted.controls.shape[0] == STOP  # the run so far, up to the interrupt
+    assert read_npz(path, kind="checkpoint")["state/controls"].shape[0] == STOP // EVERY * EVERY
     resumed = online(task, checkpoint=path, checkpoint_every=EVERY, **options)
     assert_same_run(resumed, whole)
     assert np.all(np.diff(resumed.history["seconds"]) >= 0)
@@ -98,15 +107,16 @@ def test_online_checkpoint_is_plain_npz_with_the_generator_as_json(tmp_path):
     result = online(n_steps=60, checkpoint=path, checkpoint_every=25)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["online.npz"]
     with np.load(path, allow_pickle=False) as data:
-        assert_array_equal(data["states"], result.states)
-        assert_array_equal(data["controls"], result.controls)
+        assert_array_equal(data["state/states"], result.states)
+        assert_array_equal(data["state/controls"], result.controls)
         assert_array_equal(data["thetas"], result.thetas)
         for key, values in result.history.items():
             assert_array_equal(data[f"history/{key}"], values)
         meta = json.loads(str(data["meta"]))
-    assert meta["steps"] == 60
-    assert meta["rng"]["bit_generator"] == "PCG64"
-    assert isinstance(meta["rng"]["state"]["state"], int)
+    assert meta["counters"]["steps"] == 60
+    assert sorted(meta["history"]) == sorted(result.history)
+    assert meta["state"]["rng"]["bit_generator"] == "PCG64"
+    assert isinstance(meta["state"]["rng"]["state"]["state"], int)
 
 
 @pytest.mark.parametrize(
@@ -134,10 +144,9 @@ def test_online_checkpoint_of_another_configuration_is_refused(tmp_path, change)
 def test_online_checkpoint_of_another_theta0_is_refused(tmp_path):
     path = tmp_path / "online.npz"
     online(n_steps=30, checkpoint=path)
-    pgsd = ARM.signed_derivative()
+    pgsd = RecedingHorizon(ARM.signed_derivative(), step_size=0.4, exploration=0.01)
     with pytest.raises(ValueError, match=r"another configuration.*theta0"):
-        run_online(pgsd, ARM, 1.1 * ARM.theta0, step_size=0.4, n_steps=60, seed=3,
-                   exploration=0.01, checkpoint=path)  # fmt: skip
+        run_online(pgsd, ARM, 1.1 * ARM.theta0, n_steps=60, seed=3, checkpoint=path)
 
 
 def test_online_checkpoint_of_more_steps_than_n_steps_is_refused(tmp_path):
@@ -150,9 +159,12 @@ def test_online_checkpoint_of_more_steps_than_n_steps_is_refused(tmp_path):
 @pytest.mark.parametrize(
     ("damage", "problem"),
     [
-        (lambda d: d.pop("xi"), r"KeyError\('xi'\)"),
+        (lambda d: d.pop("state/xi"), r"KeyError\('xi'\)"),
         (lambda d: d.update(thetas=d["thetas"][:-1]), r"thetas must hold"),
-        (lambda d: d.update(states=np.full_like(d["states"], np.nan)), r"states must hold"),
+        (
+            lambda d: d.update({"state/states": np.full_like(d["state/states"], np.nan)}),
+            r"states must hold",
+        ),
         (lambda d: d.pop("history/grad_norm"), r"history/grad_norm"),
         (lambda d: d.update(meta=np.array("{not json")), r"JSONDecodeError"),
     ],
@@ -173,7 +185,7 @@ def test_a_damaged_generator_state_is_a_file_format_error(tmp_path):
     online(n_steps=30, checkpoint=path)
     data = read_npz(path, kind="checkpoint")
     meta = json.loads(str(data["meta"]))
-    meta["rng"] = {"bit_generator": "MT19937", "state": {}}
+    meta["state"]["rng"] = {"bit_generator": "MT19937", "state": {}}
     data["meta"] = np.array(json.dumps(meta))
     write_npz(path, {k: v for k, v in data.items() if k != "format"}, kind="checkpoint")
     with pytest.raises(FileFormatError, match=r"damaged: .*not one of PCG64"):
@@ -229,13 +241,17 @@ def test_a_bad_prefix_is_refused_naming_it():
         closed_loop_rollout(ARM.system, policy, ARM.s0, 20, seed=1, prefix=head.states)
 
 
-# -- learn_jump -------------------------------------------------------------------------------
+# -- JumpSignRule ----------------------------------------------------------------------------
 JUMP = jump_task(n_train=300, seed=1)
 
 
 def jump(task=JUMP, **options):
-    settings = {"step_size": 0.002, "seed": 5, **options}
-    return learn_jump(task, task.theta0, **settings)
+    """The jump's sign rule, one trial per training state (``n_steps``: all of them)."""
+    learner = JumpSignRule(
+        step_size=options.pop("step_size", 0.002), states=options.pop("states", None)
+    )
+    settings = {"seed": 5, "n_steps": len(task.train_states), **options}
+    return run_online(learner, task, task.theta0, **settings)
 
 
 def assert_same_jump(a, b):
@@ -260,10 +276,10 @@ def test_jump_interrupted_and_resumed_is_the_uninterrupted_run(tmp_path, monkeyp
 
     path = tmp_path / "jump.npz"
     monkeypatch.setattr(JumpToy, "outcome", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        jump(checkpoint=path, checkpoint_every=EVERY)
+    stopped = jump(checkpoint=path, checkpoint_every=EVERY)
     monkeypatch.undo()
-    assert read_npz(path, kind="checkpoint")["controls"].shape == (STOP // EVERY * EVERY,)
+    assert stopped.stopped == "interrupted" and stopped.controls.shape == (STOP,)
+    assert read_npz(path, kind="checkpoint")["state/controls"].shape == (STOP // EVERY * EVERY,)
     assert_same_jump(jump(checkpoint=path, checkpoint_every=EVERY), whole)
 
 
@@ -288,12 +304,12 @@ def test_jump_checkpoint_refusals(tmp_path):
         jump(jump_task(n_train=300, seed=1, toy=JumpToy(u_noise=0.0)), checkpoint=path)
     with pytest.raises(ValueError, match=r"jump\.npz was written for other training states"):
         jump(jump_task(n_train=300, seed=2), checkpoint=path)
-    with pytest.raises(ValueError, match=r"holds 50 trials, more than the 20 training states"):
+    with pytest.raises(ValueError, match=r"jump\.npz holds 50 steps, more than n_steps = 20"):
         jump(jump_task(n_train=20, seed=1), checkpoint=path)
     with pytest.raises(ValueError, match="fixed seed"):
         jump(checkpoint=tmp_path / "other", seed=None)
     data = read_npz(path, kind="checkpoint")
-    data["controls"] = data["controls"][:-1]
+    data["state/controls"] = data["state/controls"][:-1]
     write_npz(path, {k: v for k, v in data.items() if k != "format"}, kind="checkpoint")
     with pytest.raises(FileFormatError, match=r"jump\.npz is damaged: .*50 trials need"):
         jump(checkpoint=path)

@@ -33,9 +33,9 @@ VIA = via_point_task(duration=0.5, n_rollouts=4)
 U = 3
 
 
-def cmaes(seed=1, std0=1.0):
+def cmaes(seed=1, exploration=1.0):
     pytest.importorskip("cma")
-    return CMAES([0.0], std0, n_rollouts=10, seed=seed)
+    return CMAES([0.0], exploration, n_rollouts=10, seed=seed)
 
 
 # name: (make() -> method, task, rollouts per update)
@@ -113,8 +113,8 @@ def test_another_configuration_is_refused_with_both_named(tmp_path):
     with pytest.raises(ValueError, match=r"another configuration.*start\.rng"):
         optimize(CEM([0.0], 1.0, n_rollouts=10, seed=2), LQ, max_rollouts=40, seed=7,
                  checkpoint=path)  # fmt: skip
-    with pytest.raises(ValueError, match=r"another configuration.*sigma"):  # another task
-        optimize(CEM([0.0], 1.0, n_rollouts=10, seed=1), linear_quadratic_task(sigma=0.5),
+    with pytest.raises(ValueError, match=r"another configuration.*exploration"):  # another task
+        optimize(CEM([0.0], 1.0, n_rollouts=10, seed=1), linear_quadratic_task(exploration=0.5),
                  max_rollouts=40, seed=7, checkpoint=path)  # fmt: skip
 
 
@@ -276,9 +276,9 @@ def test_a_cmaes_of_another_seed_std0_or_start_is_refused(tmp_path):
     path = tmp_path / "c.npz"
     optimize(cmaes(), LQ, max_rollouts=30, seed=7, checkpoint=path)
     before = path.read_bytes()
-    # another std0 is another configuration (the method's repr); another seed another start
-    with pytest.raises(ValueError, match=r"another configuration.*std0=2\.0"):
-        optimize(cmaes(std0=2.0), LQ, max_rollouts=60, seed=7, checkpoint=path)
+    # another exploration is another configuration (the method's repr); another seed another start
+    with pytest.raises(ValueError, match=r"another configuration.*exploration=2\.0"):
+        optimize(cmaes(exploration=2.0), LQ, max_rollouts=60, seed=7, checkpoint=path)
     with pytest.raises(ValueError, match=r"another configuration.*start\.rng"):
         optimize(cmaes(seed=2), LQ, max_rollouts=60, seed=7, checkpoint=path)
     # another θ₀ is in neither: the state's first population is not what it asks

@@ -44,7 +44,13 @@ from fepg.tasks import (
     TrackingTask,
     arm_tracking,
 )
-from fepg.train import run_episodic, run_online, run_reinforce, run_reinforce_online
+from fepg.train import (
+    EpisodeGradient,
+    OnlineReinforce,
+    RecedingHorizon,
+    Reinforce,
+    run_online,
+)
 
 S_ARM = ARM_SIGN_MATRIX
 Q_ARM = ARM_STATE_WEIGHTS
@@ -284,11 +290,14 @@ def test_signed_and_true_gradients_agree_on_a_DS_system():
     base_states, base_controls, _ = task.rollout(theta0, 200, seed=1, s0=z)
     base = step_costs(base_states[:-1], base_controls, targets[:1], q, r).mean()
     for est in (SignedDerivative(sign, q, r, h), ModelGradient(q, r, h, closed_loop=False)):
-        rec = run_episodic(
-            est, task, theta0, step_size=0.01, n_updates=15, episode_steps=n_steps, seed=1, s0=z
-        )
+        rec = run_online(
+            EpisodeGradient(est, step_size=0.01, episode_steps=n_steps, s0=z), task, theta0,
+            n_steps=15 * n_steps, seed=1,
+        )  # fmt: skip
         assert rec.costs[-1] < 0.3 * rec.costs[0], (type(est).__name__, rec.costs)
-        online = run_online(est, task, theta0, step_size=0.03, n_steps=200, seed=1, s0=z)
+        online = run_online(
+            RecedingHorizon(est, step_size=0.03, s0=z), task, theta0, n_steps=200, seed=1
+        )
         assert online.costs.mean() < 0.3 * base
         assert online.costs[-50:].mean() < 0.01 * base
 
@@ -306,7 +315,9 @@ def test_online_pgsd_beats_pd_and_lqr_beats_both(arm_task):
     seed, fresh = 1, 101
     pd_online = tracking(*arm_task.rollout(theta_pd, LAP, seed=seed)[:2])
     est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
-    rec = run_online(est, arm_task, theta_pd, step_size=0.2, n_steps=LAP, seed=seed)
+    rec = run_online(
+        RecedingHorizon(est, step_size=0.2), arm_task, theta_pd, n_steps=LAP, seed=seed
+    )
     pgsd_online = rec.tracking.mean()
     pd_fresh = tracking(*arm_task.rollout(theta_pd, LAP, seed=fresh)[:2])
     pgsd_fresh = tracking(*arm_task.rollout(rec.theta, LAP, seed=fresh)[:2])
@@ -348,19 +359,22 @@ def test_issue_targets_on_one_lap_from_pure_pd(arm_pd_task, seed):
 
     pd = cost(*task.rollout(th0, LAP, seed=seed)[:2])
     pgsd = run_online(
-        SignedDerivative(S_ARM, Q_ARM, R_ARM, 5), task, th0, step_size=0.4, n_steps=LAP,
-        seed=seed,
+        RecedingHorizon(SignedDerivative(S_ARM, Q_ARM, R_ARM, 5), step_size=0.4), task, th0,
+        n_steps=LAP, seed=seed,
     )  # fmt: skip
     true_pg = run_online(
-        ModelGradient(Q_ARM, R_ARM, 5), task, th0, step_size=400.0, n_steps=LAP, seed=seed
-    )
-    resets = run_reinforce(
-        LikelihoodRatio(), task, th0, step_size=0.16, sigma=0.2, n_updates=LAP // 50,
-        n_rollouts=8, episode_steps=50, resets=True, seed=seed,
+        RecedingHorizon(ModelGradient(Q_ARM, R_ARM, 5), step_size=400.0), task, th0,
+        n_steps=LAP, seed=seed,
     )  # fmt: skip
-    no_resets = run_reinforce_online(
-        LikelihoodRatio(), task, th0, step_size=0.02, sigma=0.2, n_steps=LAP, n_rollouts=8,
-        episode_steps=50, seed=seed,
+    resets = run_online(
+        Reinforce(LikelihoodRatio(), step_size=0.16, exploration=0.2, n_rollouts=8,
+                  episode_steps=50, resets=True),
+        task, th0, n_steps=(LAP // 50) * (8 + 1) * 50, seed=seed,
+    )  # fmt: skip
+    no_resets = run_online(
+        OnlineReinforce(LikelihoodRatio(), step_size=0.02, exploration=0.2, n_rollouts=8,
+                        episode_steps=50),
+        task, th0, n_steps=LAP, seed=seed,
     )  # fmt: skip
     lqr = tracking_lqr(arm, ref, ff, Q_ARM, np.full(2, 1e-6))
     lqr_cost = cost(*closed_loop_rollout(arm, lqr, ref[0], LAP, seed=seed)[:2])
@@ -382,9 +396,10 @@ def test_episodic_pgsd_on_the_arm(arm_task):
     """8 episodes of one lap, one update each; the learned θ roughly halves PD's cost."""
     theta_pd = arm_task.theta0
     est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
-    rec = run_episodic(
-        est, arm_task, theta_pd, step_size=0.01, n_updates=8, episode_steps=LAP, seed=3
-    )
+    rec = run_online(
+        EpisodeGradient(est, step_size=0.01, episode_steps=LAP), arm_task, theta_pd,
+        n_steps=8 * LAP, seed=3,
+    )  # fmt: skip
     assert rec.costs.shape == (8,) and rec.thetas.shape == (9, 7, 2)
 
     def fresh(theta):
@@ -404,7 +419,9 @@ def test_online_true_gradient_on_the_arm(arm_task):
         pd_states[:-1], pd_controls, arm_task.targets(n_steps)[:-1], Q_ARM, R_ARM
     ).mean()
     est = ModelGradient(Q_ARM, R_ARM, 5)
-    rec = run_online(est, arm_task, theta_pd, step_size=300.0, n_steps=n_steps, seed=4)
+    rec = run_online(
+        RecedingHorizon(est, step_size=300.0), arm_task, theta_pd, n_steps=n_steps, seed=4
+    )
     assert rec.tracking.mean() < 0.8 * pd
 
 
@@ -415,7 +432,7 @@ def test_masks_keep_entries_at_zero(arm_task):
     mask[6] = False  # no bias
     task = dataclasses.replace(arm_task, mask=mask)
     est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
-    rec = run_online(est, task, theta_pd, step_size=0.2, n_steps=60, seed=0)
+    rec = run_online(RecedingHorizon(est, step_size=0.2), task, theta_pd, n_steps=60, seed=0)
     assert np.all(rec.thetas[:, ~mask] == 0.0)
     assert np.any(rec.thetas[-1][mask] != rec.thetas[0][mask])
     g = policy_gradient(np.ones((3, 7)), np.ones((3, 2)), 5, mask)
@@ -583,13 +600,17 @@ def test_bad_loop_and_lqr_inputs(arm_task):
     ff = arm_task.feedforward(arm.dt * np.arange(LAP + 1))  # one row too many
     est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
     with pytest.raises(ValueError, match=r"theta0 must have shape \(7, 2\), got shape \(6, 2\)"):
-        run_online(est, arm_task, theta_pd[:6], step_size=0.1, n_steps=10)
+        run_online(RecedingHorizon(est, step_size=0.1), arm_task, theta_pd[:6], n_steps=10)
     with pytest.raises(ValueError, match="s0 must have shape"):
-        run_online(est, arm_task, theta_pd, step_size=0.1, n_steps=10, s0=np.zeros(3))
+        run_online(
+            RecedingHorizon(est, step_size=0.1, s0=np.zeros(3)), arm_task, theta_pd, n_steps=10
+        )
     with pytest.raises(TypeError, match="SignedDerivative or ModelGradient"):
-        run_online(object(), arm_task, theta_pd, step_size=0.1, n_steps=10)
+        RecedingHorizon(object(), step_size=0.1)
+    with pytest.raises(TypeError, match="SignedDerivative or ModelGradient"):
+        EpisodeGradient(object(), step_size=0.1, episode_steps=10)
     with pytest.raises(ValueError, match="step_size"):
-        run_online(est, arm_task, theta_pd, step_size=-1.0, n_steps=10)
+        RecedingHorizon(est, step_size=-1.0)
     with pytest.raises(ValueError, match="s must have shape"):
         feat(0.0, np.zeros(3))
     with pytest.raises(ValueError, match="terms"):

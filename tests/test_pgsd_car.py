@@ -26,7 +26,7 @@ from fepg.tasks import (
     ControlCost,
     car_tracking,
 )
-from fepg.train import run_episodic, run_online
+from fepg.train import EpisodeGradient, RecedingHorizon, run_online
 
 Q_CAR = CAR_STATE_WEIGHTS
 R_CAR = np.zeros(2)
@@ -171,7 +171,9 @@ def test_control_cost_enters_the_update_exactly(car_task):
     task = dataclasses.replace(car_task, control_cost=cost)
     est = SignedDerivative(CAR_SIGN_MATRIX, Q_CAR, R_CAR, H)
     mask, theta0, n, alpha = CarFeatures.mask(), task.features.pd_theta(), 60, 0.01
-    rec = run_episodic(est, task, theta0, step_size=alpha, n_updates=1, episode_steps=n, seed=5)
+    rec = run_online(
+        EpisodeGradient(est, step_size=alpha, episode_steps=n), task, theta0, n_steps=n, seed=5
+    )
     traj = task.rollout(theta0, n, seed=np.random.default_rng(5))
     states, controls, phis = traj.states, traj.controls, features_along(task, traj)
     g = est(states, controls, np.zeros_like(states), phis, mask).gradient.reshape(12, 2)
@@ -193,7 +195,7 @@ def test_online_control_cost_uses_the_control_before_the_window(car_task):
     task = dataclasses.replace(car_task, horizon=h, control_cost=cost)
     est = SignedDerivative(CAR_SIGN_MATRIX, Q_CAR, R_CAR, h)
     mask = CarFeatures.mask()
-    rec = run_online(est, task, task.theta0, step_size=alpha, n_steps=n, seed=3)
+    rec = run_online(RecedingHorizon(est, step_size=alpha), task, task.theta0, n_steps=n, seed=3)
     phis = task.features(task.dt * np.arange(n), rec.states[:-1])
     for k in range(h - 1, n):
         w, wu = slice(k + 1 - h, k + 2), slice(k + 1 - h, k + 1)
@@ -280,7 +282,7 @@ def test_closed_loop_true_gradient_with_time_varying_feature_jacobian(car_task):
 @pytest.mark.parametrize("loop", ["episodic", "online"])
 def test_loops_use_the_closed_loop_true_gradient(car_task, loop):
     """The loops' ModelGradient update is the window's exact derivative: with α = 1 the first
-    update of run_episodic (one episode of H steps) and of run_online (its first window,
+    update of EpisodeGradient (one episode of H steps) and of RecedingHorizon (its first window,
     steps 0 .. H) is θ₀ − ∂(Σ_{t'} e_{t'}ᵀ Q e_{t'})/∂θ / (2H), by central differences of a
     replay of the same noise (drawn as ``task.rollout``'s). Start: a state along a PD run
     (off the reference), t = 0; the window spans 0.5 s of the time-varying ∂φ/∂s."""
@@ -290,12 +292,13 @@ def test_loops_use_the_closed_loop_true_gradient(car_task, loop):
     s0 = task.rollout(theta, 151, seed=1).states[150]
     est = ModelGradient(Q_CAR, R_CAR, h)
     if loop == "episodic":
-        rec = run_episodic(
-            est, task, theta, step_size=1.0, n_updates=1, episode_steps=h, seed=2, s0=s0
-        )
+        rec = run_online(
+            EpisodeGradient(est, step_size=1.0, episode_steps=h, s0=s0), task, theta, n_steps=h,
+            seed=2,
+        )  # fmt: skip
         step = rec.thetas[1] - rec.thetas[0]
     else:
-        rec = run_online(est, task, theta, step_size=1.0, n_steps=h, seed=2, s0=s0)
+        rec = run_online(RecedingHorizon(est, step_size=1.0, s0=s0), task, theta, n_steps=h, seed=2)
         np.testing.assert_array_equal(rec.thetas[:h], np.broadcast_to(theta, (h, 12, 2)))
         step = rec.thetas[h] - rec.thetas[h - 1]
     xi = task.rollout(theta, h, seed=2, s0=s0).xi
@@ -318,7 +321,7 @@ def test_masked_entries_stay_exactly_zero(car_task, method):
     alpha = ALPHA_PGSD if method == "pgsd" else 2.0
     mask = CarFeatures.mask()
     theta0 = car_task.features.pd_theta()
-    rec = run_online(est, car_task, theta0, step_size=alpha, n_steps=120, seed=6)
+    rec = run_online(RecedingHorizon(est, step_size=alpha), car_task, theta0, n_steps=120, seed=6)
     assert np.all(rec.thetas[:, ~mask] == 0)
     assert np.abs(rec.theta - theta0)[mask].max() > 1e-4  # and the free ones moved
     np.testing.assert_allclose(rec.costs - rec.tracking, cost.values(rec.controls), atol=1e-15)
@@ -361,7 +364,8 @@ def test_pgsd_beats_pd_by_30_percent_within_three_laps(car_task):
     for seed in (11, 12):
         states, controls, _ = car_task.rollout(theta0, n, seed=seed)
         pd = step_costs(states[:-1], controls, 0 * states[:-1], Q_CAR, R_CAR)[-lap:].mean()
-        rec = run_online(est, car_task, theta0, step_size=ALPHA_PGSD, n_steps=n, seed=seed)
+        learner = RecedingHorizon(est, step_size=ALPHA_PGSD)
+        rec = run_online(learner, car_task, theta0, n_steps=n, seed=seed)
         reduction = 1 - rec.tracking[-lap:].mean() / pd
         print(f"\nseed {seed}: PGSD lap-3 tracking cost {reduction:.1%} below PD")
         assert reduction >= 0.30

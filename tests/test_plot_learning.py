@@ -26,7 +26,7 @@ from fepg.tasks import (
     rhythmic_task,
     via_point_task,
 )
-from fepg.train import learn_jump
+from fepg.train import JumpSignRule, run_online
 
 pytestmark = pytest.mark.usefixtures("no_show_and_close")  # see conftest.py
 
@@ -45,7 +45,8 @@ def bands(ax):
 @pytest.fixture(scope="module")
 def jump_run():
     task = jump_task(n_train=30, n_test=60, seed=0)
-    return task, learn_jump(task, task.theta0, step_size=0.002, seed=1)
+    rule = JumpSignRule(step_size=0.002)
+    return task, run_online(rule, task, task.theta0, n_steps=len(task.train_states), seed=1)
 
 
 def test_metric_curve_draws_the_results_costs(tmp_path, jump_run):

@@ -20,7 +20,13 @@ from _linear_systems import LinearSystem, SetpointFeatures
 
 from fepg.gradients import LikelihoodRatio, parameter_noise_score
 from fepg.tasks import ControlCost, TrackingTask, arm_tracking
-from fepg.train import LearningResult, reinforce_gradient, run_reinforce, run_reinforce_online
+from fepg.train import (
+    LearningResult,
+    OnlineReinforce,
+    Reinforce,
+    reinforce_gradient,
+    run_online,
+)
 
 LAP = 500
 REINFORCE = LikelihoodRatio()  # leave-one-out baseline
@@ -54,6 +60,15 @@ def linear_task(b, target, *, q=1.0, r=0.0, theta0=None, lap_steps=10, **system)
         theta0=np.zeros((n + 1, m)) if theta0 is None else theta0,
         lap_steps=lap_steps,
     )
+
+
+def reinforce(task, theta0, *, n_updates, seed, **settings):
+    """``n_updates`` updates of :class:`Reinforce` (``settings``: its options): a budget of
+    U (K + 1) L steps, L = ``episode_steps`` or one lap."""
+    learner = Reinforce(REINFORCE, **settings)
+    steps = task.lap_steps if learner.episode_steps is None else learner.episode_steps
+    n_steps = n_updates * (learner.n_rollouts + 1) * steps
+    return run_online(learner, task, theta0, n_steps=n_steps, seed=seed)
 
 
 def parameter_noise_estimate(costs, noise, sigma, baseline="leave_one_out"):
@@ -105,7 +120,14 @@ def test_rollout_estimate_unbiased_one_step_linear():
     grads = np.array(
         [
             reinforce_gradient(
-                REINFORCE, task, theta, sigma=0.1, n_rollouts=8, episode_steps=1, s0=s0, seed=rng
+                REINFORCE,
+                task,
+                theta,
+                exploration=0.1,
+                n_rollouts=8,
+                episode_steps=1,
+                s0=s0,
+                seed=rng,
             ).gradient
             for _ in range(1500)
         ]
@@ -120,9 +142,10 @@ def test_arm_short_run_lowers_cost(arm_task):
     # mean nominal lap cost of the last 2 updates: ratio to α = 0 of 0.70–0.91 over seeds
     # 0–7 (0.75 on seed 0); asserted < 0.95.
     th0 = arm_task.theta0
-    kw = dict(sigma=0.05, n_updates=6, n_rollouts=8, seed=0, common_noise=True)
-    learn = run_reinforce(REINFORCE, arm_task, th0, step_size=0.05, **kw)
-    frozen = run_reinforce(REINFORCE, arm_task, th0, step_size=0.0, **kw)
+    kw = dict(exploration=0.05, n_updates=6, n_rollouts=8, seed=0, common_noise=True)
+    learn = reinforce(arm_task, th0, step_size=0.05, **kw)
+    frozen = reinforce(arm_task, th0, step_size=0.0, **kw)
+    assert learn.stopped == "budget" and learn.steps == 6 * 9 * LAP
     assert isinstance(learn, LearningResult)
     assert learn.costs.shape == (6,) and learn.history["episode_costs"].shape == (6, 8)
     assert learn.thetas.shape == (7, 7, 2) and learn.states.shape == (LAP + 1, 4)
@@ -136,9 +159,9 @@ def test_arm_independent_noise_does_not_diverge(arm_task):
     # Independent system noise per rollout (as on a robot) at α = 0.02: the ratio to α = 0
     # is 0.82–1.12 over seeds 0–7 (REINFORCE is noisy); asserted: finite and < 1.5.
     th0 = arm_task.theta0
-    kw = dict(sigma=0.05, n_updates=6, n_rollouts=8, seed=1)
-    learn = run_reinforce(REINFORCE, arm_task, th0, step_size=0.02, **kw)
-    frozen = run_reinforce(REINFORCE, arm_task, th0, step_size=0.0, **kw)
+    kw = dict(exploration=0.05, n_updates=6, n_rollouts=8, seed=1)
+    learn = reinforce(arm_task, th0, step_size=0.02, **kw)
+    frozen = reinforce(arm_task, th0, step_size=0.0, **kw)
     assert np.all(np.isfinite(learn.costs))
     assert learn.costs[-2:].mean() < 1.5 * frozen.costs[-2:].mean()
 
@@ -148,11 +171,11 @@ def test_arm_with_resets(arm_task):
     # noise, α = 0.1: last-10 cost ratio to α = 0 of 0.83–0.97 over seeds 0–7 (0.85 on seed 0).
     th0 = arm_task.theta0
     kw = dict(
-        sigma=0.05, n_updates=30, n_rollouts=6, episode_steps=50, resets=True, seed=0,
+        exploration=0.05, n_updates=30, n_rollouts=6, episode_steps=50, resets=True, seed=0,
         common_noise=True,
     )  # fmt: skip
-    learn = run_reinforce(REINFORCE, arm_task, th0, step_size=0.1, **kw)
-    frozen = run_reinforce(REINFORCE, arm_task, th0, step_size=0.0, **kw)
+    learn = reinforce(arm_task, th0, step_size=0.1, **kw)
+    frozen = reinforce(arm_task, th0, step_size=0.0, **kw)
     np.testing.assert_allclose(learn.history["start_time"], arm_task.dt * 50 * np.arange(30))
     # the whole ongoing nominal trajectory, its per-step costs, and their per-update means
     assert learn.costs.shape == learn.tracking.shape == (30 * 50,)
@@ -164,10 +187,10 @@ def test_arm_with_resets(arm_task):
 
 def test_reproducible(arm_task):
     th0 = arm_task.theta0
-    kw = dict(step_size=0.05, sigma=0.05, n_updates=2, n_rollouts=3)
-    a = run_reinforce(REINFORCE, arm_task, th0, episode_steps=40, seed=7, **kw)
-    b = run_reinforce(REINFORCE, arm_task, th0, episode_steps=40, seed=7, **kw)
-    c = run_reinforce(REINFORCE, arm_task, th0, episode_steps=40, seed=8, **kw)
+    kw = dict(step_size=0.05, exploration=0.05, n_updates=2, n_rollouts=3)
+    a = reinforce(arm_task, th0, episode_steps=40, seed=7, **kw)
+    b = reinforce(arm_task, th0, episode_steps=40, seed=7, **kw)
+    c = reinforce(arm_task, th0, episode_steps=40, seed=8, **kw)
     np.testing.assert_array_equal(a.thetas, b.thetas)
     np.testing.assert_array_equal(a.history["episode_costs"], b.history["episode_costs"])
     assert not np.array_equal(a.thetas, c.thetas)
@@ -176,7 +199,7 @@ def test_reproducible(arm_task):
 def test_common_noise_lowers_variance():
     task = linear_task(np.eye(2), [1.0, -0.5], q=1.0, r=0.0, noise=0.5)
     theta = np.zeros((3, 2))
-    kw = dict(sigma=0.1, n_rollouts=8, episode_steps=3)
+    kw = dict(exploration=0.1, n_rollouts=8, episode_steps=3)
     indep = [reinforce_gradient(REINFORCE, task, theta, seed=s, **kw).gradient for s in range(200)]
     common = [
         reinforce_gradient(REINFORCE, task, theta, seed=s, common_noise=True, **kw).gradient
@@ -189,20 +212,20 @@ def test_common_noise_lowers_variance():
 def test_divergence_raises():
     task = linear_task(np.eye(1) * 1e200, [1.0], q=1.0, r=0.0, noise=0.0)
     with pytest.raises(FloatingPointError):
-        run_reinforce(
-            REINFORCE, task, np.ones((2, 1)), step_size=0.1, sigma=0.1, n_updates=2,
-            n_rollouts=2, episode_steps=5, seed=0,
+        reinforce(
+            task, np.ones((2, 1)), step_size=0.1, exploration=0.1, n_updates=2, n_rollouts=2,
+            episode_steps=5, seed=0,
         )  # fmt: skip
 
 
 @pytest.mark.parametrize(
     ("kwargs", "exc", "match"),
     [
-        ({"sigma": 0.0}, ValueError, "sigma"),
-        ({"sigma": np.nan}, ValueError, "sigma"),
+        ({"exploration": 0.0}, ValueError, "exploration"),
+        ({"exploration": np.nan}, ValueError, "exploration"),
         ({"step_size": -1.0}, ValueError, "step_size"),
         ({"n_rollouts": 1}, ValueError, "n_rollouts"),
-        ({"n_updates": 0}, ValueError, "n_updates"),
+        ({"n_updates": 0}, ValueError, "n_steps"),
         ({"episode_steps": 2.5}, ValueError, "episode_steps"),
         ({"theta0": np.zeros((3, 1))}, ValueError, "theta"),
         ({"theta0": np.full((3, 2), np.nan)}, ValueError, "NaN"),
@@ -215,36 +238,46 @@ def test_divergence_raises():
 def test_run_bad_input(kwargs, exc, match):
     args = dict(
         estimator=REINFORCE, theta0=np.zeros((3, 2)), Q=np.ones(2), R=np.zeros(2),
-        step_size=0.1, sigma=0.1, n_updates=2, n_rollouts=3, episode_steps=2,
+        step_size=0.1, exploration=0.1, n_updates=2, n_rollouts=3, episode_steps=2,
     )  # fmt: skip
     args.update(kwargs)
     weights = {"q": args.pop("Q"), "r": args.pop("R")}
-    estimator = args.pop("estimator")
-    with pytest.raises(exc, match=match):  # Q and R are checked when the task is built
-        run_reinforce(estimator, linear_task(np.eye(2), [1.0, 0.0], **weights), **args)
+    estimator, theta0, n_updates = args.pop("estimator"), args.pop("theta0"), args.pop("n_updates")
+    s0 = args.pop("s0", None)
+    # Q and R are checked when the task is built; the learner's settings by Reinforce, θ₀
+    # and s0 when the run begins, the budget (n_updates (K + 1) L steps) by run_online
+    with pytest.raises(exc, match=match):
+        task = linear_task(np.eye(2), [1.0, 0.0], **weights)
+        learner = Reinforce(estimator, s0=s0, **args)
+        run_online(learner, task, theta0, n_steps=n_updates * (3 + 1) * 2, seed=0)
 
 
 def test_episode_steps_default_to_one_lap():
     # (a task always knows its lap: episode_steps=None is one lap, task.lap_steps)
     task = linear_task(np.eye(2), [1.0, 0.0], lap_steps=7)
-    rec = run_reinforce(
-        REINFORCE, task, np.zeros((3, 2)), step_size=0.1, sigma=0.1, n_updates=2, n_rollouts=3,
-        seed=0,
-    )  # fmt: skip
+    rec = reinforce(
+        task, np.zeros((3, 2)), step_size=0.1, exploration=0.1, n_updates=2, n_rollouts=3, seed=0
+    )
     assert rec.states.shape == (8, 2) and rec.controls.shape == (7, 2)
+    assert rec.n_updates == 2 and rec.steps == 2 * (3 + 1) * 7
+    with pytest.raises(ValueError, match=r"n_steps: one update of Reinforce needs .* = 28 steps"):
+        run_online(
+            Reinforce(REINFORCE, step_size=0.1, exploration=0.1, n_rollouts=3), task,
+            np.zeros((3, 2)), n_steps=27, seed=0,
+        )  # fmt: skip
 
 
 def test_loops_refuse_a_control_cost():
     cost = ControlCost(lower=[-1.0, -1.0], upper=[1.0, 1.0], max_change=0.5)
     costly = replace(linear_task(np.eye(2), [1.0, 0.0]), control_cost=cost)
     theta = np.zeros((3, 2))
-    kw = dict(step_size=0.1, sigma=0.1, n_rollouts=3, episode_steps=2, seed=0)
+    kw = dict(step_size=0.1, exploration=0.1, n_rollouts=3, episode_steps=2)
     with pytest.raises(ValueError, match="control cost"):
-        run_reinforce(REINFORCE, costly, theta, n_updates=1, **kw)
+        run_online(Reinforce(REINFORCE, **kw), costly, theta, n_steps=8, seed=0)
     with pytest.raises(ValueError, match="control cost"):
-        run_reinforce_online(REINFORCE, costly, theta, n_steps=6, **kw)
+        run_online(OnlineReinforce(REINFORCE, **kw), costly, theta, n_steps=6, seed=0)
     with pytest.raises(ValueError, match="control cost"):
-        reinforce_gradient(REINFORCE, costly, theta, sigma=0.1, n_rollouts=3, episode_steps=2)
+        reinforce_gradient(REINFORCE, costly, theta, exploration=0.1, n_rollouts=3, episode_steps=2)
 
 
 @pytest.mark.parametrize(
@@ -266,7 +299,7 @@ def test_estimate_bad_input(costs, noise, sigma, baseline, match):
 
 # == REINFORCE without resets, along one ongoing trajectory =================================
 def manual_online(sys_, feat, theta, *, q, r, alpha, sigma, n_steps, k, steps, seed, s0):
-    """run_reinforce_online as a plain loop: episodes are consecutive pieces of one path."""
+    """OnlineReinforce as a plain loop: episodes are consecutive pieces of one path."""
     rng = np.random.default_rng(seed)
     s, states, thetas = np.asarray(s0, float), [np.asarray(s0, float)], [theta]
     eps, costs = [], []
@@ -297,10 +330,10 @@ def test_online_without_resets_is_consecutive_episodes():
     task = linear_task(np.array([[0.5, 0.1], [0.0, 0.4]]), [1.0, -0.5], q=q, r=r)
     sys_, feat = task.system, task.features
     th0 = np.array([[0.4, 0.0], [0.1, 0.3], [0.05, -0.1]])
-    rec = run_reinforce_online(
-        REINFORCE, task, th0, step_size=0.05, sigma=0.1, n_steps=60, n_rollouts=4,
-        episode_steps=5, seed=3, s0=s0,
-    )  # fmt: skip
+    learner = OnlineReinforce(
+        REINFORCE, step_size=0.05, exploration=0.1, n_rollouts=4, episode_steps=5, s0=s0
+    )
+    rec = run_online(learner, task, th0, n_steps=60, seed=3)
     states, thetas, costs = manual_online(
         sys_, feat, th0, q=q, r=r, alpha=0.05, sigma=0.1, n_steps=60, k=4, steps=5, seed=3, s0=s0
     )
@@ -318,10 +351,10 @@ def test_online_without_resets_is_consecutive_episodes():
         rec.costs, np.sum(q * e**2, 1) + np.sum(r * rec.controls**2, 1), rtol=1e-12
     )
     # an incomplete last update is not applied: 62 steps still give 3 updates
-    more = run_reinforce_online(
-        REINFORCE, task, th0, step_size=0.05, sigma=0.1, n_steps=62, n_rollouts=4,
-        episode_steps=5, seed=3, s0=s0,
-    )  # fmt: skip
+    learner = OnlineReinforce(
+        REINFORCE, step_size=0.05, exploration=0.1, n_rollouts=4, episode_steps=5, s0=s0
+    )
+    more = run_online(learner, task, th0, n_steps=62, seed=3)
     assert more.thetas.shape == (4, 3, 2) and more.costs.shape == (62,)
     np.testing.assert_allclose(more.states[:61], rec.states, rtol=1e-12)
 
@@ -334,10 +367,10 @@ def test_online_without_resets_on_the_arm(arm_task):
     resets is that noisy); its comparison with PGSD is in tests/test_pgsd.py and the
     arm benchmark."""
     th0 = arm_task.features.pd_theta()  # arm_tracking("pd").theta0
-    rec = run_reinforce_online(
-        REINFORCE, arm_task, th0, step_size=0.005, sigma=0.05, n_steps=800, n_rollouts=8,
-        episode_steps=50, seed=0,
-    )  # fmt: skip
+    learner = OnlineReinforce(
+        REINFORCE, step_size=0.005, exploration=0.05, n_rollouts=8, episode_steps=50
+    )
+    rec = run_online(learner, arm_task, th0, n_steps=800, seed=0)
     assert rec.thetas.shape == (3, 7, 2) and rec.history["episode_costs"].shape == (2, 8)
     assert np.all(np.isfinite(rec.costs)) and not np.array_equal(rec.thetas[-1], th0)
 
@@ -345,7 +378,7 @@ def test_online_without_resets_on_the_arm(arm_task):
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"sigma": 0.0}, "sigma"),
+        ({"exploration": 0.0}, "exploration"),
         ({"step_size": np.inf}, "step_size"),
         ({"n_rollouts": 1}, "n_rollouts"),
         ({"n_steps": 0}, "n_steps"),
@@ -356,9 +389,10 @@ def test_online_without_resets_on_the_arm(arm_task):
 def test_online_without_resets_bad_input(kwargs, match):
     task = linear_task(np.eye(2), [1.0, 0.0], q=np.ones(2), r=np.zeros(2))
     args = dict(
-        theta0=np.zeros((3, 2)), step_size=0.1, sigma=0.1, n_steps=10, n_rollouts=3,
+        theta0=np.zeros((3, 2)), step_size=0.1, exploration=0.1, n_steps=10, n_rollouts=3,
         episode_steps=2,
     )  # fmt: skip
     args.update(kwargs)
+    theta0, n_steps = args.pop("theta0"), args.pop("n_steps")
     with pytest.raises(ValueError, match=match):
-        run_reinforce_online(REINFORCE, task, **args)
+        run_online(OnlineReinforce(REINFORCE, **args), task, theta0, n_steps=n_steps, seed=0)

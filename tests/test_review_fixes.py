@@ -8,7 +8,14 @@ import pytest
 from fepg.gradients import FreeEnergy, LikelihoodRatio, SignedDerivative, central_difference_seeds
 from fepg.sde import JumpDiffusion, Paths, simulate
 from fepg.tasks import arm_tracking, car_tracking, via_point_task
-from fepg.train import reinforce_gradient, run_online, run_reinforce, run_reinforce_online, train
+from fepg.train import (
+    OnlineReinforce,
+    RecedingHorizon,
+    Reinforce,
+    reinforce_gradient,
+    run_online,
+    train,
+)
 
 
 @pytest.fixture(scope="module")
@@ -19,26 +26,28 @@ def car():
 def test_reinforce_never_moves_masked_parameters(car):
     # ε was drawn on every entry, so entries the mask fixes at zero drifted (by ~1e-7)
     masked = ~car.mask
-    rec = run_reinforce(
-        LikelihoodRatio(), car, car.theta0, step_size=1e-3, sigma=0.01, n_updates=2,
-        n_rollouts=4, episode_steps=20, seed=0,
-    )  # fmt: skip
+    learner = Reinforce(
+        LikelihoodRatio(), step_size=1e-3, exploration=0.01, n_rollouts=4, episode_steps=20
+    )
+    rec = run_online(learner, car, car.theta0, n_steps=2 * (4 + 1) * 20, seed=0)
+    assert rec.n_updates == 2
     assert np.all(rec.thetas[:, masked] == 0)
-    rec = run_reinforce_online(
-        LikelihoodRatio(), car, car.theta0, step_size=1e-3, sigma=0.01, n_steps=80,
-        n_rollouts=2, episode_steps=20, seed=0,
-    )  # fmt: skip
+    learner = OnlineReinforce(
+        LikelihoodRatio(), step_size=1e-3, exploration=0.01, n_rollouts=2, episode_steps=20
+    )
+    rec = run_online(learner, car, car.theta0, n_steps=80, seed=0)
     assert np.all(rec.thetas[:, masked] == 0)
     est = reinforce_gradient(
-        LikelihoodRatio(), car, car.theta0, sigma=0.01, n_rollouts=4, episode_steps=20, seed=0
-    )
+        LikelihoodRatio(), car, car.theta0, exploration=0.01, n_rollouts=4, episode_steps=20,
+        seed=0,
+    )  # fmt: skip
     assert np.all(est.gradient.reshape(car.theta_shape)[masked] == 0)
 
 
 def test_n_updates_counts_updates_not_steps():
     task = arm_tracking()
-    rec = run_online(task.signed_derivative(), task, task.theta0, step_size=0.1, n_steps=10,
-                     seed=0)  # fmt: skip
+    learner = RecedingHorizon(task.signed_derivative(), step_size=0.1)
+    rec = run_online(learner, task, task.theta0, n_steps=10, seed=0)
     assert rec.thetas.shape[0] == 11  # θ before every step and after the last
     assert rec.n_updates == 10 - task.horizon + 1 == len(rec.history["step"])
 

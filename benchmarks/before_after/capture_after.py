@@ -15,8 +15,8 @@ calls:
   result.thetas[1:]]`` and stores it under the old key ``history/metric``;
 - ``train``'s ``seed`` defaults to None now: every case passes its seed explicitly (they
   did before too);
-- the streaming loops (``run_online``, ``run_episodic``, ``run_reinforce*``,
-  ``learn_jump``) are unchanged.
+- the streaming loops are ``run_online`` with a learner (``RecedingHorizon``,
+  ``EpisodeGradient``, ``Reinforce``, ``OnlineReinforce``, ``JumpSignRule``).
 
 Per case it stores, under ``<case>/<field>``: ``thetas``, ``costs``, every
 ``history/<column>`` but the wall time ``seconds``, and ``states``, ``controls`` and
@@ -72,19 +72,20 @@ from fepg.train import (  # noqa: E402
     CMAES,
     PI2,
     PIBB,
+    EpisodeGradient,
     EpisodicREPS,
     FixedStep,
     GradientDescent,
+    JumpSignRule,
     LineSearch,
+    OnlineReinforce,
     ParameterGradient,
     PoWER,
-    learn_jump,
+    RecedingHorizon,
+    Reinforce,
     optimize,
     reinforce_gradient,
-    run_episodic,
     run_online,
-    run_reinforce,
-    run_reinforce_online,
     train,
 )
 
@@ -421,7 +422,11 @@ def _():
 def _():
     task = arm_tracking()
     return run_online(
-        task.signed_derivative(), task, task.theta0, step_size=0.4, n_steps=300, seed=0
+        RecedingHorizon(task.signed_derivative(), step_size=0.4),
+        task,
+        task.theta0,
+        n_steps=300,
+        seed=0,
     )
 
 
@@ -432,7 +437,13 @@ def _():
 )
 def _():
     task = arm_tracking()
-    return run_online(task.model_gradient(), task, task.theta0, step_size=0.4, n_steps=300, seed=0)
+    return run_online(
+        RecedingHorizon(task.model_gradient(), step_size=0.4),
+        task,
+        task.theta0,
+        n_steps=300,
+        seed=0,
+    )
 
 
 @case(
@@ -444,7 +455,11 @@ def _():
 def _():
     task = arm_tracking()
     return run_online(
-        task.model_gradient(), task, task.theta0, step_size=400.0, n_steps=300, seed=0
+        RecedingHorizon(task.model_gradient(), step_size=400.0),
+        task,
+        task.theta0,
+        n_steps=300,
+        seed=0,
     )
 
 
@@ -456,7 +471,11 @@ def _():
 def _():
     task = car_tracking()
     return run_online(
-        task.signed_derivative(), task, task.theta0, step_size=0.02, n_steps=300, seed=0
+        RecedingHorizon(task.signed_derivative(), step_size=0.02),
+        task,
+        task.theta0,
+        n_steps=300,
+        seed=0,
     )
 
 
@@ -467,15 +486,8 @@ def _():
 )
 def _():
     task = arm_tracking()
-    return run_episodic(
-        task.signed_derivative(),
-        task,
-        task.theta0,
-        step_size=0.01,
-        n_updates=2,
-        episode_steps=100,
-        seed=0,
-    )
+    learner = EpisodeGradient(task.signed_derivative(), step_size=0.01, episode_steps=100)
+    return run_online(learner, task, task.theta0, n_steps=200, seed=0)
 
 
 # parameter-space REINFORCE on the arm ----------------------------------------------------
@@ -489,17 +501,10 @@ def _():
 )
 def _():
     task = arm_tracking()
-    return run_reinforce(
-        LikelihoodRatio(),
-        task,
-        task.theta0,
-        step_size=0.02,
-        sigma=0.2,
-        n_updates=2,
-        episode_steps=100,
-        resets=False,
-        seed=0,
+    learner = Reinforce(
+        LikelihoodRatio(), step_size=0.02, exploration=0.2, episode_steps=100, resets=False
     )
+    return run_online(learner, task, task.theta0, n_steps=2 * 11 * 100, seed=0)
 
 
 @case(
@@ -510,17 +515,10 @@ def _():
 )
 def _():
     task = arm_tracking()
-    return run_reinforce(
-        LikelihoodRatio(),
-        task,
-        task.theta0,
-        step_size=0.02,
-        sigma=0.2,
-        n_updates=2,
-        episode_steps=100,
-        resets=True,
-        seed=0,
+    learner = Reinforce(
+        LikelihoodRatio(), step_size=0.02, exploration=0.2, episode_steps=100, resets=True
     )
+    return run_online(learner, task, task.theta0, n_steps=2 * 11 * 100, seed=0)
 
 
 @case(
@@ -531,17 +529,10 @@ def _():
 )
 def _():
     task = arm_tracking()
-    return run_reinforce_online(
-        LikelihoodRatio(),
-        task,
-        task.theta0,
-        step_size=0.02,
-        sigma=0.2,
-        n_steps=400,
-        n_rollouts=4,
-        episode_steps=50,
-        seed=0,
+    learner = OnlineReinforce(
+        LikelihoodRatio(), step_size=0.02, exploration=0.2, n_rollouts=4, episode_steps=50
     )
+    return run_online(learner, task, task.theta0, n_steps=400, seed=0)
 
 
 @case(
@@ -553,7 +544,13 @@ def _():
 def _():
     task = arm_tracking()
     return reinforce_gradient(
-        LikelihoodRatio(), task, task.theta0, sigma=0.2, n_rollouts=8, episode_steps=50, seed=0
+        LikelihoodRatio(),
+        task,
+        task.theta0,
+        exploration=0.2,
+        n_rollouts=8,
+        episode_steps=50,
+        seed=0,
     )
 
 
@@ -567,7 +564,8 @@ def _():
 )
 def _():
     task = jump_task()
-    return learn_jump(task, task.theta0, step_size=0.002, seed=100)
+    n = task.train_states.shape[0]
+    return run_online(JumpSignRule(step_size=0.002), task, task.theta0, n_steps=n, seed=100)
 
 
 # -- flattening and the run --------------------------------------------------------------

@@ -11,7 +11,7 @@ import argparse
 import time
 
 from ._common import UsageError, write_csv
-from ._tasks import COMPARE_TASKS, compare_methods, harness_name
+from ._tasks import COMPARE_TASKS, compare_methods
 
 __all__ = ["compare_command"]
 
@@ -30,7 +30,7 @@ def compare_command(args: argparse.Namespace) -> int:
     int
         0.
     """
-    from fepg.harness import BUDGETS, CHOSEN, UNIT, make_executor, plot, records, table
+    from fepg.harness import BUDGETS, CHOSEN, METHODS, UNIT, make_executor, plot, records, table
 
     if args.task not in COMPARE_TASKS:
         raise UsageError(f"compare: the harness covers {', '.join(COMPARE_TASKS)}, not {args.task}")
@@ -38,11 +38,11 @@ def compare_command(args: argparse.Namespace) -> int:
     slugs = [s.strip() for s in args.methods.split(",") if s.strip()] if args.methods else available
     for slug in slugs:
         if slug not in available:
-            what = "does not apply to" if harness_name(slug) else "is not a harness method for"
+            what = "does not apply to" if slug in METHODS else "is not a harness method for"
             raise UsageError(
                 f"--methods: {slug!r} {what} {args.task}; its methods: {', '.join(available)}"
             )
-    name = COMPARE_TASKS[args.task]
+    name = args.task
     if name == "arm" and args.rollouts is not None:
         raise UsageError("--rollouts does not apply to arm: its budget counts steps (--steps)")
     if name != "arm" and args.steps is not None:
@@ -50,7 +50,7 @@ def compare_command(args: argparse.Namespace) -> int:
     budget = args.steps if name == "arm" else args.rollouts
     args.out.mkdir(parents=True, exist_ok=True)  # the default folder (an --out given exists)
     budgets = {name: BUDGETS[name] if budget is None else budget}
-    chosen = {(harness_name(s), name): CHOSEN[harness_name(s), name] for s in slugs}
+    chosen = {(s, name): CHOSEN[s, name] for s in slugs}
     print(
         f"fepg compare {args.task}: {', '.join(slugs)} on seeds 0..{args.seeds - 1}, budget "
         f"{budgets[name]} {UNIT[name]}; settings: the tuned ones recorded in "

@@ -2,7 +2,8 @@
 
 A :class:`Recipe` says how one method runs on one task: the loop (``"train"``:
 :func:`fepg.train.train`, checkpointed; ``"optimize"``: :func:`fepg.train.optimize`;
-``"online"``: :func:`fepg.train.run_online`; ``"jump"``: :func:`fepg.train.learn_jump`),
+``"online"``: :func:`fepg.train.run_online` with :class:`~fepg.train.RecedingHorizon`;
+``"jump"``: the same loop with :class:`~fepg.train.JumpSignRule`),
 the unit of its budget and its default budget.
 """
 
@@ -10,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from fepg.harness import CHOSEN, METHODS
+from fepg.harness import CHOSEN, METHODS, TASK_LABELS
 
-__all__ = ["COMPARE_TASKS", "RECIPES", "TASKS", "Recipe", "compare_methods", "harness_name"]
+__all__ = ["COMPARE_TASKS", "RECIPES", "TASKS", "Recipe", "compare_methods"]
 
 
 @dataclass(frozen=True)
@@ -51,39 +52,7 @@ TASKS = {
     "jump": "the quadruped-jump toy: weight shift before a step, H = 1 sign rule",
     "lq": "scalar discounted linear-quadratic problem with closed forms, gain k₀ = -0.5",
 }
-COMPARE_TASKS = {"via-point": "via point", "rhythmic": "rhythmic", "arm": "arm"}
-
-# the family's methods as slugs; the harness's tuned setting (CHOSEN) is each one's default
-_SLUGS = {
-    "free-energy-fixed": "free energy",
-    "likelihood-ratio-fixed": "likelihood ratio",
-    "free-energy-line-search": "free energy, line search",
-    "likelihood-ratio-line-search": "likelihood ratio, line search",
-    "pibb": "PI^BB",
-    "cem": "CEM",
-    "cmaes": "CMA-ES",
-    "reps": "REPS",
-    "power": "PoWER",
-    "pgpe": "PGPE",
-    "pgsd": "PGSD (online)",
-    "true-gradient": "true gradient (online)",
-}
-
-
-def harness_name(slug: str) -> str:
-    """The harness's name of a method slug.
-
-    Parameters
-    ----------
-    slug : str
-        E.g. ``"cmaes"``.
-
-    Returns
-    -------
-    str
-        E.g. ``"CMA-ES"``; "" when the slug is not a harness method.
-    """
-    return _SLUGS.get(slug, "")
+COMPARE_TASKS = TASK_LABELS  # the harness's tasks, by their slugs (one spelling everywhere)
 
 
 def compare_methods(task: str) -> list[str]:
@@ -98,25 +67,23 @@ def compare_methods(task: str) -> list[str]:
     -------
     list of str
     """
-    name = COMPARE_TASKS[task]
-    return [s for s, m in _SLUGS.items() if (m, name) in CHOSEN and m in METHODS]
+    return [slug for slug in METHODS if (slug, task) in CHOSEN]
 
 
 def _family(task: str, unit: str, budget: int) -> dict[str, Recipe]:
     """The harness's episodic methods on a task, with its tuned settings."""
-    name = COMPARE_TASKS[task]
     out = {}
     for slug in compare_methods(task):
-        spec = METHODS[_SLUGS[slug]]
+        spec = METHODS[slug]
         if spec.kind == "online":
             continue
         out[slug] = Recipe(
             "optimize",
             unit,
             budget,
-            dict(CHOSEN[_SLUGS[slug], name]),
-            f"{_SLUGS[slug]} (fepg.train.optimize), the harness's tuned setting",
-            _SLUGS[slug],
+            dict(CHOSEN[slug, task]),
+            f"{spec.label} (fepg.train.optimize), the harness's tuned setting",
+            slug,
         )
     return out
 
@@ -148,17 +115,17 @@ RECIPES: dict[str, dict[str, Recipe]] = {
             "online",
             "steps",
             2000,
-            {"step": CHOSEN["PGSD (online)", "arm"]["step"]},
+            {"step_size": CHOSEN["pgsd", "arm"]["step_size"]},
             "PGSD along one trajectory (fepg.train.run_online), the harness's step",
-            "PGSD (online)",
+            "pgsd",
         ),
         "true-gradient": Recipe(
             "online",
             "steps",
             2000,
-            {"step": CHOSEN["true gradient (online)", "arm"]["step"]},
+            {"step_size": CHOSEN["true-gradient", "arm"]["step_size"]},
             "true gradient along one trajectory (run_online), the harness's step",
-            "true gradient (online)",
+            "true-gradient",
         ),
         **_family("arm", "steps", 50_000),
     },
@@ -167,14 +134,14 @@ RECIPES: dict[str, dict[str, Recipe]] = {
             "online",
             "steps",
             1335,
-            {"step": 0.02},
+            {"step_size": 0.02},
             "PGSD along one trajectory (fepg.train.run_online), 3 laps",
         ),
         "true-gradient": Recipe(
             "online",
             "steps",
             1335,
-            {"step": 4.0},
+            {"step_size": 4.0},
             "true gradient along one trajectory (run_online), 3 laps",
         ),
     },
@@ -183,8 +150,8 @@ RECIPES: dict[str, dict[str, Recipe]] = {
             "jump",
             "trials",
             300,
-            {"step": 0.002},
-            "the H = 1 sign rule, one trial per state (fepg.train.learn_jump)",
+            {"step_size": 0.002},
+            "the H = 1 sign rule, one trial per state (run_online, JumpSignRule)",
         ),
     },
     "lq": {
@@ -192,14 +159,20 @@ RECIPES: dict[str, dict[str, Recipe]] = {
             "optimize",
             "rollouts",
             2000,
-            {"estimator": "likelihood ratio", "step": 0.03, "decay": 0.05, "n_rollouts": 20},
+            {"estimator": "likelihood ratio", "step_size": 0.03, "decay": 0.05, "n_rollouts": 20},
             "GradientDescent(LikelihoodRatio()), FixedStep(0.03, decay=0.05), K = 20",
         ),
         "free-energy": Recipe(
             "optimize",
             "rollouts",
             2000,
-            {"estimator": "free energy", "rho": 0.1, "step": 0.03, "decay": 0.05, "n_rollouts": 20},
+            {
+                "estimator": "free energy",
+                "rho": 0.1,
+                "step_size": 0.03,
+                "decay": 0.05,
+                "n_rollouts": 20,
+            },
             "GradientDescent(FreeEnergy(rho=0.1)), FixedStep(0.03, decay=0.05), K = 20",
         ),
     },

@@ -1,4 +1,4 @@
-"""Policy Gradient with the Signed Derivative (PGSD) and the true (model) gradient (DESIGN.md §6).
+"""Policy Gradient with the Signed Derivative (PGSD) and the true (model) gradient.
 
 PGSD (Kolter & Ng, RSS 2009, Algorithm 1) learns a linear policy
 ``u_t = θᵀ φ(t, s_t)`` for quadratic costs
@@ -396,7 +396,7 @@ class ModelGradient(_WindowEstimator):
     horizon : int
         As :class:`SignedDerivative`.
     closed_loop : bool
-        Used by :func:`fepg.train.run_online` / :func:`fepg.train.run_episodic`: chain
+        Used by the learners of :func:`fepg.train.run_online`: chain
         the closed-loop one-step Jacobians ``A_k + B_k θᵀ ∂φ/∂s`` (the sensitivity when
         the policy is followed) instead of the open-loop ``A_k``. The default is the
         paper's true gradient: its Jacobians ∂s_{t'}/∂u_t are taken "assuming we

@@ -1,8 +1,9 @@
 """The policy-search family's ranking harness: registry, jobs, statistics and curves.
 
-Every method of the family runs through the one ask/tell loop, :func:`fepg.train.optimize`
+Every method of the family runs through the episodic loop, :func:`fepg.train.optimize`
 (the free energy and the likelihood ratio as :class:`fepg.train.GradientDescent`), except
-the online PGSD and true-gradient loops on the arm (:func:`fepg.train.run_online`). Each
+PGSD and the true gradient on the arm, which learn along one trajectory
+(:func:`fepg.train.run_online` with :class:`fepg.train.RecedingHorizon`). Each
 is ranked by how much experience it needs until the noiseless task metric is 1% of its
 value at θ₀ (:func:`to_threshold`), with the 95% order-statistic interval of the median
 over seeds (:func:`median_interval`).
@@ -36,6 +37,7 @@ from ._registry import (
     QUICK_BUDGETS,
     QUICK_ONLINE_STEPS,
     REFERENCE,
+    TASK_LABELS,
     TASKS,
     THRESHOLD,
     TUNING_SEEDS,
@@ -74,6 +76,7 @@ __all__ = [
     "QUICK_ONLINE_STEPS",
     "REFERENCE",
     "TASKS",
+    "TASK_LABELS",
     "THRESHOLD",
     "TUNING_SEEDS",
     "UNIT",

@@ -17,7 +17,7 @@ import numpy as np
 
 from fepg.sde.executors import call, dumps, progress_flag, run_chunks
 from fepg.tasks import arm_tracking
-from fepg.train import FixedStep, GradientDescent, LineSearch, optimize, run_online
+from fepg.train import FixedStep, GradientDescent, LineSearch, RecedingHorizon, optimize, run_online
 
 from ._registry import (
     BUDGETS,
@@ -82,8 +82,8 @@ def _learn(spec, task_name, seed, setting, budget):
         base = arm_tracking("pd")
         estimator = base.signed_derivative() if spec.make == "signed" else base.model_gradient()
         n_steps = min(budget, ONLINE_STEPS if budget >= BUDGETS["arm"] else QUICK_ONLINE_STEPS)
-        result = run_online(estimator, base, base.theta0, step_size=setting["step"],
-                            n_steps=n_steps, seed=seed)  # fmt: skip
+        learner = RecedingHorizon(estimator, step_size=setting["step_size"])
+        result = run_online(learner, base, base.theta0, n_steps=n_steps, seed=seed)
         task = make_task(task_name)
         thetas = [task.params(th) for th in result.thetas[::ONLINE_EVERY]]
         return np.arange(len(thetas), dtype=float) * ONLINE_EVERY, thetas, task
@@ -91,8 +91,8 @@ def _learn(spec, task_name, seed, setting, budget):
     task = make_task(task_name, exploration)
     per_rollout = EPISODE if task_name == "arm" else 1
     if spec.kind == "gradient":
-        step = (LineSearch(setting["step"]) if spec.regime == "b"
-                else FixedStep(setting["step"], decay=DECAY))  # fmt: skip
+        step = (LineSearch(setting["step_size"]) if spec.regime == "b"
+                else FixedStep(setting["step_size"], decay=DECAY))  # fmt: skip
         method = GradientDescent(spec.make, theta0(task), n_rollouts=K, step=step)
     else:
         method = spec.make(theta0(task), setting, seed)

@@ -10,7 +10,7 @@ import numpy as np
 
 from fepg.sde.files import atomic_file
 
-from ._registry import METHODS, THRESHOLD, UNIT
+from ._registry import METHODS, TASK_LABELS, THRESHOLD, UNIT
 
 __all__ = ["plot"]
 
@@ -57,7 +57,7 @@ def plot(
             used = rs[0][0][:n]
             q25, q50, q75 = np.percentile(ratio, [25, 50, 75], axis=0)
             style = "--" if METHODS[m].regime == "b" else "-"
-            (line,) = ax.plot(np.maximum(used, 1), q50, style, label=m)
+            (line,) = ax.plot(np.maximum(used, 1), q50, style, label=METHODS[m].label)
             ax.fill_between(np.maximum(used, 1), q25, q75, color=line.get_color(), alpha=0.15,
                             lw=0)  # fmt: skip
         ax.axhline(THRESHOLD, color="k", ls=":", lw=1)
@@ -68,11 +68,11 @@ def plot(
         how = "episodes of 500 steps; PGSD online" if t == "arm" else "K = 10 per update"
         ax.set_xlabel(f"{UNIT[t]} ({how})")
         ax.set_ylabel("noiseless metric / metric at θ₀")
-        ax.set_title(f"{t}: median and 25–75% band over {n_seeds} seeds "
+        ax.set_title(f"{TASK_LABELS[t]}: median and 25–75% band over {n_seeds} seeds "
                      "(solid: regime (a), dashed: (b))", fontsize=9)  # fmt: skip
         ax.legend(fontsize=7, ncol=2)
         fig.tight_layout()
-        path = folder / f"family_{t.replace(' ', '_')}.png"
+        path = folder / f"family_{t.replace('-', '_')}.png"
         try:
             with atomic_file(path) as fh:
                 fig.savefig(fh, format="png", dpi=120)

@@ -8,7 +8,7 @@ harness chose on the tuning seeds 1001..1003 (``CHOSEN``, recorded in
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -32,6 +32,7 @@ __all__ = [
     "QUICK_ONLINE_STEPS",
     "REFERENCE",
     "TASKS",
+    "TASK_LABELS",
     "THRESHOLD",
     "TUNING_SEEDS",
     "UNIT",
@@ -49,17 +50,18 @@ THRESHOLD = 0.01  # "to 99%": the noiseless metric at most 1% of its value at θ
 LOOSE = 0.1  # "to 90%"
 TUNING_SEEDS = (1001, 1002, 1003)
 EVAL_SEEDS = tuple(range(10))
-TASKS = ("via point", "rhythmic", "arm")
+TASKS = ("via-point", "rhythmic", "arm")  # the slugs of fepg run and fepg compare
+TASK_LABELS = {"via-point": "via point", "rhythmic": "rhythmic", "arm": "arm"}  # in tables
 EPISODE = 500  # steps of an arm episode (one lap)
-UNIT = {"via point": "rollouts", "rhythmic": "rollouts", "arm": "steps"}
+UNIT = {"via-point": "rollouts", "rhythmic": "rollouts", "arm": "steps"}
 # budgets in the task's unit; the arm's 150 000 steps are 300 episodes; the online loops
 # run ONLINE_STEPS of them (they converge within ~2000 steps: bench_pgsd_arm.py)
-BUDGETS = {"via point": 1000, "rhythmic": 2000, "arm": 300 * EPISODE}
-QUICK_BUDGETS = {"via point": 300, "rhythmic": 300, "arm": 40 * EPISODE}
+BUDGETS = {"via-point": 1000, "rhythmic": 2000, "arm": 300 * EPISODE}
+QUICK_BUDGETS = {"via-point": 300, "rhythmic": 300, "arm": 40 * EPISODE}
 ONLINE_STEPS, QUICK_ONLINE_STEPS, ONLINE_EVERY = 5000, 1000, 100
 # context, not pass/fail: a reference implementation of regime (a), K = 10, on a 0.5 s
 # version of the via-point task (ours is 1 s): median rollouts to 99%
-REFERENCE = {"free energy": 40, "PI^BB": 50, "CMA-ES": 60}
+REFERENCE = {"free-energy-fixed": 40, "pibb": 50, "cmaes": 60}
 
 try:
     import cma  # noqa: F401
@@ -85,7 +87,7 @@ def make_task(name: str, exploration: float | None = None) -> Any:
         With K = 10 rollouts per update.
     """
     options = {} if exploration is None else {"exploration": exploration}
-    if name == "via point":
+    if name == "via-point":
         return via_point_task(n_rollouts=K, **options)
     if name == "rhythmic":
         return rhythmic_task(n_rollouts=K, **options)
@@ -142,7 +144,8 @@ class Method:
         Gradient: the estimator; ask/tell: ``(θ₀, setting, seed) -> method``; online:
         ``"signed"`` or ``"model"``.
     label : str
-        Unused label.
+        The method's name in tables and figures (the key is its slug, as ``fepg run
+        --method`` spells it).
     uses : str
         What the method learns from.
     """
@@ -170,20 +173,20 @@ class Method:
 
 
 _STD = {
-    "via point": (100.0, 300.0, 1000.0),
+    "via-point": (100.0, 300.0, 1000.0),
     "rhythmic": (10.0, 30.0, 100.0),
     "arm": (0.3, 1.0, 3.0),
 }
-_STD6 = {"via point": (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0),
+_STD6 = {"via-point": (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0),
          "rhythmic": (3.0, 10.0, 30.0, 100.0, 300.0, 1000.0),
          "arm": (0.1, 0.3, 1.0, 3.0, 10.0, 30.0)}  # fmt: skip
-_EXPLORATION = {"via point": (5.0, 15.0), "rhythmic": (1.5, 5.0), "arm": (0.5, 2.0)}
-_FIXED_STEP = {"via point": (5.0, 15.0, 45.0), "rhythmic": (1e4, 3e4, 1e5),
+_EXPLORATION = {"via-point": (5.0, 15.0), "rhythmic": (1.5, 5.0), "arm": (0.5, 2.0)}
+_FIXED_STEP = {"via-point": (5.0, 15.0, 45.0), "rhythmic": (1e4, 3e4, 1e5),
                "arm": (0.1, 0.3, 1.0)}  # fmt: skip
-_SEARCH_STEP = {"via point": (30.0, 100.0, 300.0), "rhythmic": (10.0, 30.0, 100.0),
+_SEARCH_STEP = {"via-point": (30.0, 100.0, 300.0), "rhythmic": (10.0, 30.0, 100.0),
                 "arm": (0.1, 0.3, 1.0)}  # fmt: skip
-_PGPE_STD = {"via point": (100.0, 300.0), "rhythmic": (10.0, 30.0), "arm": (0.3, 1.0)}
-_PGPE_STEP = {"via point": (0.3, 1.0, 3.0), "rhythmic": (300.0, 1000.0, 3000.0),
+_PGPE_STD = {"via-point": (100.0, 300.0), "rhythmic": (10.0, 30.0), "arm": (0.3, 1.0)}
+_PGPE_STEP = {"via-point": (0.3, 1.0, 3.0), "rhythmic": (300.0, 1000.0, 3000.0),
               "arm": (1.0, 10.0, 100.0)}  # fmt: skip
 
 
@@ -194,84 +197,94 @@ def _per_task(make_grid, tasks=TASKS):
 _FE = FreeEnergy(rho=1.0, rho_scale="range")
 _LR = LikelihoodRatio()
 METHODS = {
-    "free energy": Method("gradient", _per_task(
-        lambda t: grid(exploration=_EXPLORATION[t], step=_FIXED_STEP[t])), make=_FE),
-    "likelihood ratio": Method("gradient", _per_task(
-        lambda t: grid(exploration=_EXPLORATION[t], step=_FIXED_STEP[t])), make=_LR),
-    "free energy, line search": Method("gradient", _per_task(
-        lambda t: grid(exploration=_EXPLORATION[t], step=_SEARCH_STEP[t]),
-        ("via point", "rhythmic")), regime="b", make=_FE,
+    "free-energy-fixed": Method("gradient", _per_task(
+        lambda t: grid(exploration=_EXPLORATION[t], step_size=_FIXED_STEP[t])), make=_FE),
+    "likelihood-ratio-fixed": Method("gradient", _per_task(
+        lambda t: grid(exploration=_EXPLORATION[t], step_size=_FIXED_STEP[t])), make=_LR),
+    "free-energy-line-search": Method("gradient", _per_task(
+        lambda t: grid(exploration=_EXPLORATION[t], step_size=_SEARCH_STEP[t]),
+        ("via-point", "rhythmic")), regime="b", make=_FE,
         uses="its own noisy rollouts and noiseless costs (counted)"),
-    "likelihood ratio, line search": Method("gradient", _per_task(
-        lambda t: grid(exploration=_EXPLORATION[t], step=_SEARCH_STEP[t]),
-        ("via point", "rhythmic")), regime="b", make=_LR,
+    "likelihood-ratio-line-search": Method("gradient", _per_task(
+        lambda t: grid(exploration=_EXPLORATION[t], step_size=_SEARCH_STEP[t]),
+        ("via-point", "rhythmic")), regime="b", make=_LR,
         uses="its own noisy rollouts and noiseless costs (counted)"),
-    "PI^BB": Method("ask_tell", _per_task(
-        lambda t: grid(std0=_STD[t], covariance_update=("decay", "adapt"))),
-        make=lambda th, s, seed: PIBB(th, s["std0"], n_rollouts=K,
+    "pibb": Method("ask_tell", _per_task(
+        lambda t: grid(exploration=_STD[t], covariance_update=("decay", "adapt"))),
+        make=lambda th, s, seed: PIBB(th, s["exploration"], n_rollouts=K,
                                       covariance_update=s["covariance_update"], seed=seed)),
-    "CEM": Method("ask_tell", _per_task(lambda t: grid(std0=_STD[t], elite_fraction=(0.2, 0.5))),
-        make=lambda th, s, seed: CEM(th, s["std0"], n_rollouts=K,
+    "cem": Method("ask_tell", _per_task(
+        lambda t: grid(exploration=_STD[t], elite_fraction=(0.2, 0.5))),
+        make=lambda th, s, seed: CEM(th, s["exploration"], n_rollouts=K,
                                      elite_fraction=s["elite_fraction"], seed=seed)),
-    "CMA-ES": Method("ask_tell", _per_task(lambda t: grid(std0=_STD6[t])),
-        make=lambda th, s, seed: CMAES(th, s["std0"], n_rollouts=K, seed=seed)),
-    "REPS": Method("ask_tell", _per_task(lambda t: grid(std0=_STD[t], epsilon=(0.5, 1.0))),
-        make=lambda th, s, seed: EpisodicREPS(th, s["std0"], n_rollouts=K,
+    "cmaes": Method("ask_tell", _per_task(lambda t: grid(exploration=_STD6[t])),
+        make=lambda th, s, seed: CMAES(th, s["exploration"], n_rollouts=K, seed=seed)),
+    "reps": Method("ask_tell", _per_task(lambda t: grid(exploration=_STD[t], epsilon=(0.5, 1.0))),
+        make=lambda th, s, seed: EpisodicREPS(th, s["exploration"], n_rollouts=K,
                                               epsilon=s["epsilon"], seed=seed)),
-    "PoWER": Method("ask_tell", _per_task(
-        lambda t: grid(std0=_STD[t], std_update=("fixed", "adapt"))),
-        make=lambda th, s, seed: PoWER(th, s["std0"], n_rollouts=K,
+    "power": Method("ask_tell", _per_task(
+        lambda t: grid(exploration=_STD[t], std_update=("fixed", "adapt"))),
+        make=lambda th, s, seed: PoWER(th, s["exploration"], n_rollouts=K,
                                        std_update=s["std_update"], seed=seed)),
-    "PGPE": Method("ask_tell", _per_task(lambda t: grid(std0=_PGPE_STD[t], step=_PGPE_STEP[t])),
-        make=lambda th, s, seed: ParameterGradient(PGPE(), th, s["std0"], step_size=s["step"],
-                                                   n_rollouts=K, seed=seed)),
-    "PGSD (online)": Method("online", {"arm": grid(step=(0.1, 0.2, 0.4, 0.8, 1.6, 3.2))},
+    "pgpe": Method("ask_tell", _per_task(
+        lambda t: grid(exploration=_PGPE_STD[t], step_size=_PGPE_STEP[t])),
+        make=lambda th, s, seed: ParameterGradient(
+            PGPE(), th, s["exploration"], step_size=s["step_size"], n_rollouts=K, seed=seed)),
+    "pgsd": Method("online", {"arm": grid(step_size=(0.1, 0.2, 0.4, 0.8, 1.6, 3.2))},
         make="signed", uses="one noisy trajectory and the model's sign matrix S"),
-    "true gradient (online)": Method("online",
-        {"arm": grid(step=(50.0, 100.0, 200.0, 400.0, 800.0, 1600.0))}, make="model",
+    "true-gradient": Method("online",
+        {"arm": grid(step_size=(50.0, 100.0, 200.0, 400.0, 800.0, 1600.0))}, make="model",
         uses="one noisy trajectory and the model's exact Jacobians"),
 }  # fmt: skip
+_LABELS = {
+    "free-energy-fixed": "free energy", "likelihood-ratio-fixed": "likelihood ratio",
+    "free-energy-line-search": "free energy, line search",
+    "likelihood-ratio-line-search": "likelihood ratio, line search", "pibb": "PI^BB",
+    "cem": "CEM", "cmaes": "CMA-ES", "reps": "REPS", "power": "PoWER", "pgpe": "PGPE",
+    "pgsd": "PGSD (online)", "true-gradient": "true gradient (online)",
+}  # fmt: skip
+METHODS = {slug: replace(m, label=_LABELS[slug]) for slug, m in METHODS.items()}
 if not HAVE_CMA:
-    del METHODS["CMA-ES"]
+    del METHODS["cmaes"]
 
 # the "chosen" column of benchmarks/results/bench_family.txt (tuned on seeds 1001..1003,
 # full budgets, 2026-12-16): each method's default setting where the harness is not re-tuned
 _CHOSEN = {
-    "via point": {
-        "free energy": {"exploration": 5.0, "step": 15.0},
-        "likelihood ratio": {"exploration": 5.0, "step": 15.0},
-        "free energy, line search": {"exploration": 15.0, "step": 30.0},
-        "likelihood ratio, line search": {"exploration": 15.0, "step": 30.0},
-        "PI^BB": {"std0": 300.0, "covariance_update": "decay"},
-        "CEM": {"std0": 300.0, "elite_fraction": 0.2},
-        "CMA-ES": {"std0": 100.0},
-        "REPS": {"std0": 300.0, "epsilon": 1.0},
-        "PoWER": {"std0": 300.0, "std_update": "adapt"},
-        "PGPE": {"std0": 100.0, "step": 3.0},
+    "via-point": {
+        "free-energy-fixed": {"exploration": 5.0, "step_size": 15.0},
+        "likelihood-ratio-fixed": {"exploration": 5.0, "step_size": 15.0},
+        "free-energy-line-search": {"exploration": 15.0, "step_size": 30.0},
+        "likelihood-ratio-line-search": {"exploration": 15.0, "step_size": 30.0},
+        "pibb": {"exploration": 300.0, "covariance_update": "decay"},
+        "cem": {"exploration": 300.0, "elite_fraction": 0.2},
+        "cmaes": {"exploration": 100.0},
+        "reps": {"exploration": 300.0, "epsilon": 1.0},
+        "power": {"exploration": 300.0, "std_update": "adapt"},
+        "pgpe": {"exploration": 100.0, "step_size": 3.0},
     },
     "rhythmic": {
-        "free energy": {"exploration": 1.5, "step": 1e5},
-        "likelihood ratio": {"exploration": 1.5, "step": 1e5},
-        "free energy, line search": {"exploration": 1.5, "step": 30.0},
-        "likelihood ratio, line search": {"exploration": 1.5, "step": 100.0},
-        "PI^BB": {"std0": 100.0, "covariance_update": "decay"},
-        "CEM": {"std0": 100.0, "elite_fraction": 0.5},
-        "CMA-ES": {"std0": 10.0},
-        "REPS": {"std0": 100.0, "epsilon": 0.5},
-        "PoWER": {"std0": 10.0, "std_update": "fixed"},
-        "PGPE": {"std0": 10.0, "step": 3000.0},
+        "free-energy-fixed": {"exploration": 1.5, "step_size": 1e5},
+        "likelihood-ratio-fixed": {"exploration": 1.5, "step_size": 1e5},
+        "free-energy-line-search": {"exploration": 1.5, "step_size": 30.0},
+        "likelihood-ratio-line-search": {"exploration": 1.5, "step_size": 100.0},
+        "pibb": {"exploration": 100.0, "covariance_update": "decay"},
+        "cem": {"exploration": 100.0, "elite_fraction": 0.5},
+        "cmaes": {"exploration": 10.0},
+        "reps": {"exploration": 100.0, "epsilon": 0.5},
+        "power": {"exploration": 10.0, "std_update": "fixed"},
+        "pgpe": {"exploration": 10.0, "step_size": 3000.0},
     },
     "arm": {
-        "free energy": {"exploration": 0.5, "step": 1.0},
-        "likelihood ratio": {"exploration": 2.0, "step": 1.0},
-        "PI^BB": {"std0": 3.0, "covariance_update": "adapt"},
-        "CEM": {"std0": 1.0, "elite_fraction": 0.2},
-        "CMA-ES": {"std0": 1.0},
-        "REPS": {"std0": 3.0, "epsilon": 1.0},
-        "PoWER": {"std0": 1.0, "std_update": "fixed"},
-        "PGPE": {"std0": 0.3, "step": 10.0},
-        "PGSD (online)": {"step": 1.6},
-        "true gradient (online)": {"step": 400.0},
+        "free-energy-fixed": {"exploration": 0.5, "step_size": 1.0},
+        "likelihood-ratio-fixed": {"exploration": 2.0, "step_size": 1.0},
+        "pibb": {"exploration": 3.0, "covariance_update": "adapt"},
+        "cem": {"exploration": 1.0, "elite_fraction": 0.2},
+        "cmaes": {"exploration": 1.0},
+        "reps": {"exploration": 3.0, "epsilon": 1.0},
+        "power": {"exploration": 1.0, "std_update": "fixed"},
+        "pgpe": {"exploration": 0.3, "step_size": 10.0},
+        "pgsd": {"step_size": 1.6},
+        "true-gradient": {"step_size": 400.0},
     },
 }
 CHOSEN = {(m, t): s for t, by in _CHOSEN.items() for m, s in by.items() if m in METHODS}

@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike
 from scipy import stats
 
 from ._jobs import run_jobs
-from ._registry import LOOSE, METHODS, REFERENCE, THRESHOLD, UNIT, setting_label
+from ._registry import LOOSE, METHODS, REFERENCE, TASK_LABELS, THRESHOLD, UNIT, setting_label
 
 __all__ = [
     "evaluate",
@@ -152,7 +152,9 @@ def tune(
         cells = "; ".join(
             f"{label}: {fmt_used(v[0], budgets[t])} / {v[1]:.1e}" for label, v in key.items()
         )
-        lines.append(f"| {t} | {m} | {cells} | **{setting_label(best)}** |")
+        lines.append(
+            f"| {TASK_LABELS[t]} | {METHODS[m].label} | {cells} | **{setting_label(best)}** |"
+        )
     return chosen, lines
 
 
@@ -215,7 +217,8 @@ def records(runs: dict, chosen: dict, budgets: dict, regime: str | None = None) 
         loose = median_interval([to_threshold(u, x, budget, LOOSE)[0] for u, x, _ in rs])
         fm, flo, fhi, _ = median_interval([x[-1] / x[0] for _, x, _ in rs])
         rows.append({
-            "task": t, "method": m, "regime": METHODS[m].regime,
+            "task": TASK_LABELS[t], "method": METHODS[m].label, "task_slug": t, "method_slug": m,
+            "regime": METHODS[m].regime,
             "setting": setting_label(chosen[m, t]), "unit": UNIT[t], "budget": budget,
             "n": len(rs), "to99_median": med, "to99_low": lo, "to99_high": hi,
             "not_reached": sum(not ok for _, ok in hits),
@@ -259,11 +262,12 @@ def table(runs: dict, chosen: dict, budgets: dict, regime: str) -> tuple[list, d
     ]
     summary, coverage = {}, float("nan")
     for r in records(runs, chosen, budgets, regime):
-        m, t, budget, coverage = r["method"], r["task"], r["budget"], r["coverage"]
+        m, t, budget, coverage = r["method_slug"], r["task_slug"], r["budget"], r["coverage"]
         summary[m, t] = r["to99_median"]
         diverged = r["diverged"]
         rows.append(
-            f"| {t} | {m} | {r['setting']} | {fmt_used(r['to99_median'], budget)} "
+            f"| {r['task']} | {r['method']} | {r['setting']} "
+            f"| {fmt_used(r['to99_median'], budget)} "
             f"[{fmt_used(r['to99_low'], budget)}, {fmt_used(r['to99_high'], budget)}] "
             f"| {r['not_reached']}/{r['n']}{f' ({diverged} diverged)' if diverged else ''} "
             f"| {fmt_used(r['to90_median'], budget)} [{fmt_used(r['to90_low'], budget)}, "
@@ -276,7 +280,7 @@ def table(runs: dict, chosen: dict, budgets: dict, regime: str) -> tuple[list, d
 
 
 def targets(summary_a: dict, summary_b: dict, budgets: dict) -> list[str]:
-    """The issue's targets on the via-point task, stated met or missed.
+    """The family comparison's targets on the via-point task, stated met or missed.
 
     Parameters
     ----------
@@ -291,16 +295,17 @@ def targets(summary_a: dict, summary_b: dict, budgets: dict) -> list[str]:
         Markdown list items.
     """
     lines = []
-    t = "via point"
-    fe = summary_a.get(("free energy", t))
+    t = "via-point"
+    fe = summary_a.get(("free-energy-fixed", t))
     if fe is None:
         return ["- via point not run: no targets measured"]
-    for other in ("PI^BB", "CMA-ES"):
-        if (other, t) not in summary_a:
+    for slug in ("pibb", "cmaes"):
+        other = METHODS[slug].label if slug in METHODS else slug
+        if (slug, t) not in summary_a:
             lines.append(f"- free energy ≤ {other} (via point, regime (a), median rollouts to "
                          f"99%): not measured ({other} unavailable)")  # fmt: skip
             continue
-        o = summary_a[other, t]
+        o = summary_a[slug, t]
         verdict = "MET" if fe <= o else "MISSED"
         lines.append(
             f"- free energy ≤ {other} (via point, regime (a), median rollouts to 99%): "
@@ -311,17 +316,17 @@ def targets(summary_a: dict, summary_b: dict, budgets: dict) -> list[str]:
     lines.append(f"- free energy, regime (a), median ≤ 60 rollouts to 99% (via point): "
                  f"**{verdict}** ({fmt_used(fe, budgets[t])})")  # fmt: skip
     ref = ", ".join(
-        f"{m} {fmt_used(summary_a[m, t], budgets[t])} (reference ≈ {v})"
+        f"{METHODS[m].label} {fmt_used(summary_a[m, t], budgets[t])} (reference ≈ {v})"
         for m, v in REFERENCE.items() if (m, t) in summary_a
     )  # fmt: skip
     lines.append(
         f"- context, not pass/fail: here (1 s task) {ref}; the reference implementation's "
         "figures are on a 0.5 s version of the via-point task"
     )
-    if ("free energy, line search", t) in summary_b:
+    if ("free-energy-line-search", t) in summary_b:
         lines.append(
             f"- regime (b), free energy with the line search (its noiseless evaluations "
-            f"counted): {fmt_used(summary_b['free energy, line search', t], budgets[t])} "
+            f"counted): {fmt_used(summary_b['free-energy-line-search', t], budgets[t])} "
             "rollouts to 99% (via point)"
         )
     return lines

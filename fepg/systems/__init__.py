@@ -1,4 +1,4 @@
-"""CasADi models with exact Jacobians, LQR, and the closed-loop rollout (DESIGN.md §6, §8).
+"""CasADi models with exact Jacobians, LQR, and the closed-loop rollout.
 
 Each system is a discrete-time map ``s_{k+1} = T(s_k, u_k, ξ_k; ρ(t_k))`` with
 explicit standard normal noise ξ, ``step(t, s, u, xi)``, and the continuous-time SDE it
@@ -38,6 +38,7 @@ from ._lqr import (
     riccati_gains,
     tracking_lqr,
 )
+from ._protocol import System
 from ._reference import JointReference, LissajousPath, joint_reference
 from ._rollout import Policy, Trajectory, closed_loop_rollout
 from ._track import FigureEightTrack
@@ -59,6 +60,7 @@ __all__ = [
     "LissajousPath",
     "Policy",
     "RCCar",
+    "System",
     "TrackingLQR",
     "Trajectory",
     "TwoLinkArm",

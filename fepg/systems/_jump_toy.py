@@ -27,7 +27,7 @@ short" above it and "flipped" below it. The one-step cost ``(p_peak − p*)²``
 with an unknown target p* inside the success band has the signed gradient
 ``2 (p_peak − p*) S φ(s)``, whose sign alone is known from the outcome; with
 H = 1 the PGSD step is the paper's rule (the learner,
-:func:`fepg.train.learn_jump`, and the task, :func:`fepg.tasks.jump_task`, live above)
+:class:`fepg.train.JumpSignRule`, and the task, :func:`fepg.tasks.jump_task`, live above)
 
     θ ← θ − α φ(s)  (fell short),   θ (success),   θ + α φ(s)  (flipped),
 

@@ -33,6 +33,7 @@ from ._arm import (
 from ._car import CAR_FEATURE_NAMES, CAR_SIGN_MATRIX, CAR_STATE_WEIGHTS, CarFeatures, car_tracking
 from ._control_costs import ControlCost
 from ._episodes import EpisodicTracking, episodic_tracking
+from ._feature_map import FeatureMap
 from ._jump import JumpTask, jump_success_rate, jump_task
 from ._linear_quadratic import LinearQuadraticTask, linear_quadratic_task
 from ._linear_quadratic_data import LinearQuadraticNoise, LinearQuadraticRollouts
@@ -65,6 +66,7 @@ __all__ = [
     "CarFeatures",
     "ControlCost",
     "EpisodicTracking",
+    "FeatureMap",
     "JumpTask",
     "LinearQuadraticNoise",
     "LinearQuadraticRollouts",

@@ -80,6 +80,17 @@ class JumpTask:
         theta0 = np.zeros(d) if self.theta0 is None else parameters(self.theta0, (d,), "theta0")
         object.__setattr__(self, "theta0", theta0)
 
+    def fingerprint(self) -> dict:
+        """What identifies the task in a checkpoint: the toy (the training states are
+        checked trial by trial, so a longer run may resume a shorter one's).
+
+        Returns
+        -------
+        dict
+            ``{"kind": "JumpTask", "toy": repr(toy)}``.
+        """
+        return {"kind": "JumpTask", "toy": repr(self.toy)}
+
     def success_rate(
         self, theta: ArrayLike, seed: int | np.random.Generator | None = None
     ) -> float:

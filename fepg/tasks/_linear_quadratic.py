@@ -1,6 +1,6 @@
 r"""A scalar, discounted, finite-horizon linear-quadratic problem with closed forms.
 
-The test bed of the policy-search family (DESIGN.md §7): every estimator of
+The test bed of the policy-search family: every estimator of
 :mod:`fepg.gradients` can be checked against the exact cost, gradient, Fisher
 information and Gaussian-smoothed cost below.
 
@@ -27,8 +27,8 @@ Gaussian-smoothed cost E_ε[J(μ + σ_θ ε)] of parameter-space exploration (PG
 its derivatives are *exact* by Gauss–Hermite quadrature with N + 1 nodes or more
 (:meth:`LinearQuadraticTask.smoothed_cost` uses N + 2).
 
-Free energy (DESIGN.md §4, risk seeking). Every s_t, u_t is affine in the standard
-normal draws x = (z, ε, ξ), so the total cost is L = xᵀAx + gᵀx + L₀ with A ⪰ 0,
+Free energy (risk seeking, as in the free-energy paper). Every s_t, u_t is affine in the
+standard normal draws x = (z, ε, ξ), so the total cost is L = xᵀAx + gᵀx + L₀ with A ⪰ 0,
 and the Gaussian integral gives ξ(k) = −(1/ρ) log E[e^{−ρL}] = L₀ + log det(I + 2ρA)/(2ρ)
 − (ρ/2) gᵀ(I + 2ρA)⁻¹g (:meth:`LinearQuadraticTask.free_energy`); ρ → 0 gives
 L₀ + tr A = J.
@@ -93,7 +93,7 @@ class LinearQuadraticTask:
         γ in (0, 1].
     n_steps : int
         N >= 1 time steps: controls u_0 .. u_{N−1}.
-    sigma : float
+    exploration : float
         Exploration σ >= 0 of the Gaussian policy (σ = 0: deterministic, no scores).
     noise_std : float
         s_w >= 0 of the system noise.
@@ -112,7 +112,7 @@ class LinearQuadraticTask:
     q_final: float | None = None
     discount: float = 1.0
     n_steps: int = 20
-    sigma: float = 0.3
+    exploration: float = 0.3
     noise_std: float = 0.0
     start_mean: float = 1.0
     start_std: float = 0.0
@@ -130,7 +130,7 @@ class LinearQuadraticTask:
             raise ValueError(f"discount must be in (0, 1], got {self.discount!r}")
         set_(self, "discount", gamma)
         set_(self, "n_steps", count(self.n_steps, "n_steps"))
-        set_(self, "sigma", nonnegative(self.sigma, "sigma"))
+        set_(self, "exploration", nonnegative(self.exploration, "exploration"))
         set_(self, "noise_std", nonnegative(self.noise_std, "noise_std"))
         set_(self, "start_mean", finite(self.start_mean, "start_mean"))
         set_(self, "start_std", nonnegative(self.start_std, "start_std"))
@@ -144,7 +144,7 @@ class LinearQuadraticTask:
         """m_t and m′_t, shape (N+1, *k.shape)."""
         n = self.n_steps
         c = self.a + self.b * k
-        drive = self.b**2 * self.sigma**2 + self.noise_std**2
+        drive = self.b**2 * self.exploration**2 + self.noise_std**2
         m = np.empty((n + 1, *k.shape))
         dm = np.empty_like(m)
         m[0] = self.start_mean**2 + self.start_std**2
@@ -188,7 +188,7 @@ class LinearQuadraticTask:
         m, _ = self._moments(kk)
         g = self._discounts(kk.ndim)
         n = self.n_steps
-        run = (g[:n] * ((self.q + self.r * kk**2) * m[:n] + self.r * self.sigma**2)).sum(0)
+        run = (g[:n] * ((self.q + self.r * kk**2) * m[:n] + self.r * self.exploration**2)).sum(0)
         out = run + g[n] * self.q_final * m[n]
         return float(out) if out.ndim == 0 else out
 
@@ -225,10 +225,10 @@ class LinearQuadraticTask:
         float or ndarray, shape (G,)
             E[(Σ_t ε_t s_t / σ)²] (undiscounted: the score of the whole trajectory).
         """
-        if self.sigma == 0:
-            raise ValueError("the Fisher information needs sigma > 0, got sigma = 0")
+        if self.exploration == 0:
+            raise ValueError("the Fisher information needs exploration > 0, got exploration = 0")
         m, _ = self._moments(self._gains(k))
-        out = m[: self.n_steps].sum(0) / self.sigma**2
+        out = m[: self.n_steps].sum(0) / self.exploration**2
         return float(out) if out.ndim == 0 else out
 
     def smoothed_cost(self, mean: float, std: float) -> tuple[float, float, float]:
@@ -305,11 +305,11 @@ class LinearQuadraticTask:
         for t in range(n):
             w_t = self.discount**t
             u_vec = kk * vec
-            u_vec[1 + t] += self.sigma
+            u_vec[1 + t] += self.exploration
             add(w_t * self.q, mean, vec)
             add(w_t * self.r, kk * mean, u_vec)
             vec = c_loop * vec
-            vec[1 + t] += self.b * self.sigma
+            vec[1 + t] += self.b * self.exploration
             vec[1 + n + t] += self.noise_std
             mean = c_loop * mean
         add(self.discount**n * self.q_final, mean, vec)
@@ -336,7 +336,7 @@ class LinearQuadraticTask:
             s_0 = 0, or N = 1 with s_0 = 0).
         """
         m0 = self.start_mean**2 + self.start_std**2
-        drive = self.b**2 * self.sigma**2 + self.noise_std**2
+        drive = self.b**2 * self.exploration**2 + self.noise_std**2
         ell = m0 + drive * sum(self.discount**t for t in range(1, self.n_steps))
         if ell <= 0:
             raise ValueError("J(k) does not depend on k for this task, so k* is not defined")
@@ -427,7 +427,7 @@ class LinearQuadraticTask:
         n = self.n_steps
         step_gains = np.ascontiguousarray(gains.T) if gains.ndim == 2 else None
         # time-major inside the loop (contiguous rows), (K, ·) outside
-        explore = self.sigma * noise.exploration.T
+        explore = self.exploration * noise.eps.T
         disturb = self.noise_std * noise.system.T
         states = np.empty((n + 1, kk))
         controls = np.empty((n, kk))
@@ -441,7 +441,7 @@ class LinearQuadraticTask:
         step_costs[-1] += g[n] * self.q_final * states[n] ** 2
         return LinearQuadraticRollouts(
             gains,
-            self.sigma,
+            self.exploration,
             np.ascontiguousarray(states.T),
             np.ascontiguousarray(controls.T),
             np.ascontiguousarray(step_costs.T),
@@ -561,7 +561,7 @@ def linear_quadratic_task(**settings: Any) -> LinearQuadraticTask:
     ----------
     **settings
         Any field of :class:`LinearQuadraticTask` (``a``, ``b``, ``q``, ``r``,
-        ``q_final``, ``discount``, ``n_steps``, ``sigma``, ``noise_std``,
+        ``q_final``, ``discount``, ``n_steps``, ``exploration``, ``noise_std``,
         ``start_mean``, ``start_std``) to override; another name is an error.
 
     Returns
@@ -576,7 +576,7 @@ def linear_quadratic_task(**settings: Any) -> LinearQuadraticTask:
         "q_final": None,
         "discount": 0.95,
         "n_steps": 20,
-        "sigma": 0.3,
+        "exploration": 0.3,
         "noise_std": 0.1,
         "start_mean": 1.0,
         "start_std": 0.5,

@@ -21,7 +21,7 @@ class LinearQuadraticNoise:
 
     Attributes
     ----------
-    exploration : ndarray, shape (K, N)
+    eps : ndarray, shape (K, N)
         ε_t of the policy u_t = k s_t + σ ε_t.
     system : ndarray, shape (K, N)
         ξ_t of the system; the disturbance is w_t = s_w ξ_t.
@@ -29,24 +29,23 @@ class LinearQuadraticNoise:
         z of the start s_0 = μ₀ + s₀ z.
     """
 
-    exploration: NDArray[np.float64]
+    eps: NDArray[np.float64]
     system: NDArray[np.float64]
     start: NDArray[np.float64]
 
     def __post_init__(self) -> None:
-        eps = finite_array(self.exploration, "noise.exploration")
+        eps = finite_array(self.eps, "noise.eps")
         xi = finite_array(self.system, "noise.system")
         z = finite_array(self.start, "noise.start")
         if eps.ndim != 2 or eps.shape[0] < 1 or eps.shape[1] < 1:
-            raise ValueError(f"noise.exploration must have shape (K, N), got shape {eps.shape}")
+            raise ValueError(f"noise.eps must have shape (K, N), got shape {eps.shape}")
         if xi.shape != eps.shape:
             raise ValueError(
-                f"noise.system must have the shape of noise.exploration {eps.shape}, "
-                f"got shape {xi.shape}"
+                f"noise.system must have the shape of noise.eps {eps.shape}, got shape {xi.shape}"
             )
         if z.shape != (eps.shape[0],):
             raise ValueError(f"noise.start must have shape ({eps.shape[0]},), got shape {z.shape}")
-        object.__setattr__(self, "exploration", eps)
+        object.__setattr__(self, "eps", eps)
         object.__setattr__(self, "system", xi)
         object.__setattr__(self, "start", z)
 
@@ -58,7 +57,7 @@ class LinearQuadraticNoise:
     @property
     def n_steps(self) -> int:
         """N, the number of steps of each rollout."""
-        return int(self.exploration.shape[1])
+        return int(self.eps.shape[1])
 
 
 @dataclass(frozen=True)
@@ -70,7 +69,7 @@ class LinearQuadraticRollouts:
     gain : ndarray, shape (K,) or (K, N)
         The gain k of each rollout (all equal unless per-rollout gains were given), or
         of each rollout and step when per-step gains were given.
-    sigma : float
+    exploration : float
         The policy's exploration σ.
     states : ndarray, shape (K, N+1)
         s_0 .. s_N.
@@ -87,7 +86,7 @@ class LinearQuadraticRollouts:
     """
 
     gain: NDArray[np.float64]
-    sigma: float
+    exploration: float
     states: NDArray[np.float64]
     controls: NDArray[np.float64]
     step_costs: NDArray[np.float64]
@@ -95,9 +94,9 @@ class LinearQuadraticRollouts:
     noise: LinearQuadraticNoise
 
     @property
-    def exploration(self) -> NDArray[np.float64]:
-        """The exploration ε_t of u_t = k s_t + σ ε_t, shape (K, N)."""
-        return self.noise.exploration
+    def eps(self) -> NDArray[np.float64]:
+        """The exploration draws ε_t of u_t = k s_t + σ ε_t, shape (K, N)."""
+        return self.noise.eps
 
     @property
     def cost(self) -> NDArray[np.float64]:
@@ -113,9 +112,11 @@ class LinearQuadraticRollouts:
         ValueError
             If σ = 0 (a deterministic policy has no score).
         """
-        if self.sigma == 0:
-            raise ValueError("the policy scores need sigma > 0; these rollouts have sigma = 0")
-        return self.noise.exploration * self.states[:, :-1] / self.sigma
+        if self.exploration == 0:
+            raise ValueError(
+                "the policy scores need exploration > 0; these rollouts have exploration = 0"
+            )
+        return self.noise.eps * self.states[:, :-1] / self.exploration
 
     @property
     def score(self) -> NDArray[np.float64]:

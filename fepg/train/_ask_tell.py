@@ -43,18 +43,20 @@ def generator(seed: SeedLike) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(root_seed(seed)))
 
 
-def start(theta0: ArrayLike, std0: ArrayLike) -> tuple[NDArray, NDArray]:
+def start(theta0: ArrayLike, exploration: ArrayLike) -> tuple[NDArray, NDArray]:
     """θ₀ (P,) and σ₀ (P,) checked: finite, P >= 1, σ₀ > 0 in every entry."""
     mu = finite_array(theta0, "theta0")
     if mu.ndim != 1 or mu.size < 1:
         raise ValueError(f"theta0 must have shape (P,) with P >= 1, got shape {mu.shape}")
-    sd = finite_array(std0, "std0")
+    sd = finite_array(exploration, "exploration")
     if sd.ndim == 0:
         sd = np.full(mu.shape, float(sd))
     if sd.shape != mu.shape:
-        raise ValueError(f"std0 must be a number or have shape {mu.shape}, got shape {sd.shape}")
+        raise ValueError(
+            f"exploration must be a number or have shape {mu.shape}, got shape {sd.shape}"
+        )
     if np.any(sd <= 0):
-        raise ValueError(f"std0 must be > 0 in every entry, got {sd.tolist()}")
+        raise ValueError(f"exploration must be > 0 in every entry, got {sd.tolist()}")
     return mu, sd
 
 
@@ -158,7 +160,7 @@ class GaussianSearch(MethodBase):
     ----------
     theta0 : array_like, shape (P,)
         μ₀.
-    std0 : float or array_like, shape (P,)
+    exploration : float or array_like, shape (P,)
         Σ₀ = diag(std0²), every entry > 0.
     n_rollouts : int
         K >= 2 samples per ask.
@@ -171,12 +173,12 @@ class GaussianSearch(MethodBase):
     def __init__(
         self,
         theta0: ArrayLike,
-        std0: ArrayLike,
+        exploration: ArrayLike,
         n_rollouts: int,
         covariance: Literal["diagonal", "full"],
         seed: SeedLike,
     ) -> None:
-        mu, sd = start(theta0, std0)
+        mu, sd = start(theta0, exploration)
         self.n_rollouts = count(n_rollouts, "n_rollouts", minimum=2)
         if covariance not in COVARIANCES:
             raise ValueError(f"covariance must be one of {COVARIANCES}, got {covariance!r}")

@@ -44,7 +44,7 @@ class CEM(GaussianSearch):
     ----------
     theta0 : array_like, shape (P,)
         μ₀, the start.
-    std0 : float or array_like, shape (P,)
+    exploration : float or array_like, shape (P,)
         Σ₀ = diag(std0²), every entry > 0.
     n_rollouts : int
         K >= 2 samples (rollouts) per update; default 20.
@@ -63,7 +63,7 @@ class CEM(GaussianSearch):
     def __init__(
         self,
         theta0: ArrayLike,
-        std0: ArrayLike,
+        exploration: ArrayLike,
         *,
         n_rollouts: int = 20,
         elite_fraction: float = 0.2,
@@ -72,7 +72,7 @@ class CEM(GaussianSearch):
         covariance: Literal["diagonal", "full"] = "diagonal",
         seed: SeedLike = None,
     ) -> None:
-        super().__init__(theta0, std0, n_rollouts, covariance, seed)
+        super().__init__(theta0, exploration, n_rollouts, covariance, seed)
         rho = finite(elite_fraction, "elite_fraction")
         if not 0 < rho <= 1:
             raise ValueError(f"elite_fraction must be in (0, 1], got {elite_fraction!r}")

@@ -22,6 +22,7 @@ from fepg.sde import SeedLike, root_seed
 from fepg.sde.files import FileFormatError, npz_path, read_npz, write_npz
 
 __all__ = [
+    "ConfigurationError",
     "checkpoint_file",
     "config_difference",
     "history_columns",
@@ -30,6 +31,10 @@ __all__ = [
     "seed_key",
     "write_checkpoint",
 ]
+
+
+class ConfigurationError(ValueError):
+    """A checkpoint that is whole but of another run (raised by a learner's load_state)."""
 
 
 def checkpoint_file(path: str | PathLike, seed: SeedLike, *, generator: bool = True) -> Path:
@@ -329,7 +334,12 @@ def save_run(
 
 
 def load_run(
-    path: str | PathLike, config: str, what: str, theta_shape: tuple[int, ...]
+    path: str | PathLike,
+    config: str,
+    what: str,
+    theta_shape: tuple[int, ...],
+    *,
+    one_theta_per_record: bool = True,
 ) -> tuple[NDArray, dict[str, NDArray], dict, dict, dict[str, NDArray]]:
     """Read a checkpoint of :func:`save_run` of this configuration, checked.
 
@@ -343,6 +353,10 @@ def load_run(
         What a configuration is made of, for the error.
     theta_shape : tuple of int
         The shape of one θ.
+    one_theta_per_record : bool
+        The history holds one record per θ after the first (U records, U+1 thetas);
+        False: as many records as ``history/seconds`` holds (a learner that keeps θ per
+        step, updating from a later step on).
 
     Returns
     -------
@@ -369,6 +383,8 @@ def load_run(
                 f"thetas has shape {thetas.shape}; finite (U+1, {', '.join(map(str, theta_shape))})"
                 " expected"
             )
+        if not one_theta_per_record:
+            n = int(np.shape(data["history/seconds"])[0])
         records = history_columns(data, meta["history"], n)
         if "seconds" not in records:
             raise KeyError("history/seconds")

@@ -1,7 +1,7 @@
 r"""CMA-ES (Hansen & Ostermeier 2001; Hansen 2016, "The CMA evolution strategy: a tutorial")
 on ask/tell, through the ``cma`` package (an optional extra: ``pip install "fepg[family]"``).
 
-A thin adapter of ``cma.CMAEvolutionStrategy(theta0, std0, options)``: ``ask`` returns
+A thin adapter of ``cma.CMAEvolutionStrategy(theta0, exploration, options)``: ``ask`` returns
 its population as one (K, P) array and ``tell`` passes the costs on. Every setting of
 the strategy is ``cma``'s reference default (recombination weights, step-size and
 covariance learning rates, the population size λ = 4 + ⌊3 ln P⌋ unless ``n_rollouts``
@@ -51,7 +51,7 @@ class CMAES(MethodBase):
     ----------
     theta0 : array_like, shape (P,)
         The initial mean.
-    std0 : float
+    exploration : float
         The initial step size σ₀ > 0 (``cma``'s ``sigma0``).
     n_rollouts : int, optional
         λ >= 2, the population (rollouts) per update; ``cma``'s default 4 + ⌊3 ln P⌋
@@ -68,7 +68,7 @@ class CMAES(MethodBase):
     def __init__(
         self,
         theta0: ArrayLike,
-        std0: float,
+        exploration: float,
         *,
         n_rollouts: int | None = None,
         seed: SeedLike = None,
@@ -78,13 +78,13 @@ class CMAES(MethodBase):
         except ImportError:
             raise ImportError(_INSTALL) from None
         mu, _ = start(theta0, 1.0)
-        sigma0 = positive(std0, "std0")
+        sigma0 = positive(exploration, "exploration")
         self._rng = generator(seed)
         self._rng_start = rng_state(self._rng)
         self._cma = cma
         self._theta0 = mu
         self._popsize = None if n_rollouts is None else count(n_rollouts, "n_rollouts", minimum=2)
-        self.std0 = sigma0
+        self.exploration = sigma0
         self._es = self._strategy()
         self.n_rollouts = int(self._es.popsize)
         self.n_params = int(mu.size)
@@ -102,10 +102,10 @@ class CMAES(MethodBase):
         options = {"seed": np.nan, "randn": randn, "verbose": -10, "verb_log": 0}
         if self._popsize is not None:
             options["popsize"] = self._popsize
-        return self._cma.CMAEvolutionStrategy(self._theta0.tolist(), self.std0, options)
+        return self._cma.CMAEvolutionStrategy(self._theta0.tolist(), self.exploration, options)
 
     def __repr__(self) -> str:
-        return f"CMAES(n_rollouts={self.n_rollouts}, std0={self.std0})"
+        return f"CMAES(n_rollouts={self.n_rollouts}, exploration={self.exploration})"
 
     @property
     def mean(self) -> NDArray[np.float64]:

@@ -8,30 +8,16 @@ The problem (training and test states) is :func:`fepg.tasks.jump_task`.
 
 from __future__ import annotations
 
-import json
-from os import PathLike
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde import SeedLike
-from fepg.sde.checks import count, finite_array, nonnegative, parameters
-from fepg.sde.checks import seed as check_seed
-from fepg.sde.files import FileFormatError
+from fepg.sde.checks import finite_array, nonnegative, parameters
 from fepg.systems import JUMP_FLIPPED, JUMP_SHORT, JUMP_SUCCESS
 from fepg.tasks import JumpTask
 
-from ._checkpoint import (
-    checkpoint_file,
-    history_columns,
-    read_checkpoint,
-    restore_generator,
-    seed_key,
-    write_checkpoint,
-)
-from ._result import History, LearningResult
+from ._checkpoint import ConfigurationError
 
-__all__ = ["jump_sign_update", "learn_jump"]
+__all__ = ["JumpSignRule", "jump_sign_update"]
 
 
 def jump_sign_update(
@@ -60,131 +46,143 @@ def jump_sign_update(
     return th + nonnegative(step_size, "step_size") * int(outcome) * ph
 
 
-def learn_jump(
-    task: JumpTask,
-    theta0: ArrayLike,
-    *,
-    step_size: float,
-    seed: SeedLike = None,
-    states: ArrayLike | None = None,
-    checkpoint: str | PathLike | None = None,
-    checkpoint_every: int = 100,
-) -> LearningResult:
+class JumpSignRule:
     """One trial per training state, in order, with the H = 1 sign rule after each.
+
+    Run it with :func:`fepg.train.run_online`: ``n_steps`` trials (at most the number of
+    training states), θ₀ e.g. ``task.theta0``. It can be checkpointed: a resumed run gives
+    the uninterrupted run's numbers bit for bit, also with more training states than the
+    checkpoint's run had, provided its i states are the first i of ``states``.
 
     Parameters
     ----------
-    task : JumpTask
-        The toy and its training states (:func:`fepg.tasks.jump_task`).
-    theta0 : array_like, shape (d,)
-        E.g. ``task.theta0`` (no weight shift).
     step_size : float
         α >= 0 (m per unit feature).
-    seed : int, Generator, SeedSequence or None
-        Execution noise, one draw per trial, from one generator
-        ``numpy.random.default_rng(seed)``. With ``checkpoint``: an int or SeedSequence.
     states : array_like, shape (N, 4), optional
         Training states; ``task.train_states`` by default.
-    checkpoint : path, optional
-        ``.npz`` (appended when missing) written atomically every ``checkpoint_every``
-        trials and after the last, and resumed from if it exists: the i trials' states
-        (i, 4), controls (i,), θ (i+1, d), the history and the generator's state (JSON,
-        no pickle). A resumed run gives the uninterrupted run's thetas, costs, controls
-        and history bit for bit (but the wall times), also with more training states
-        than the checkpoint's run had, provided its i states are the first i of
-        ``states``. A checkpoint of another configuration (the toy, step_size, seed,
-        θ₀), of other states or of more than N trials is refused, the difference named.
-    checkpoint_every : int
-        >= 1, trials between checkpoints.
 
-    Returns
-    -------
-    LearningResult
-        ``thetas`` (N+1, d) θ before each trial and after the last; ``costs`` (N,) the
-        failures (1 for a short or flipped jump, 0 for a success); ``controls`` (N,)
-        the commanded u (before execution noise); ``history`` adds ``"outcome"``
-        (N,), the outcome codes.
+    Notes
+    -----
+    Execution noise: one draw per trial from the run's generator. The result's ``thetas``
+    (N+1, d) are θ before each trial and after the last; ``costs`` (N,) the failures (1
+    for a short or flipped jump, 0 for a success); ``controls`` (N,) the commanded u
+    (before execution noise); the history adds ``"outcome"`` (N,), the outcome codes.
     """
-    if not isinstance(task, JumpTask):
-        raise TypeError(f"task must be a JumpTask, got {type(task).__name__}")
-    toy = task.toy
-    theta = parameters(theta0, (toy.n_features,), "theta0")
-    sb, _ = toy.check_states(task.train_states if states is None else states)
-    step_size = nonnegative(step_size, "step_size")
-    every = count(checkpoint_every, "checkpoint_every")
-    file = None if checkpoint is None else checkpoint_file(checkpoint, seed, generator=False)
-    rng = np.random.default_rng(check_seed(seed))
-    phis = toy.features(sb)
-    thetas, controls = [theta], np.empty(sb.shape[0])
-    history = History(*_JUMP_FIELDS)
-    config, done = None, 0
-    if file is not None:
-        config = json.dumps(
-            {"loop": "learn_jump", "toy": repr(toy), "theta0": theta.tolist(),
-             "step_size": step_size, "seed": seed_key(seed)}, sort_keys=True
-        )  # fmt: skip
-        if file.exists():
-            done, thetas = _load_jump(file, config, sb, controls, history, rng)
-    for i in range(done, sb.shape[0]):
-        controls[i] = thetas[-1] @ phis[i]
-        outcome = int(toy.outcome(sb[i], controls[i], seed=rng))
-        thetas.append(jump_sign_update(thetas[-1], phis[i], outcome, step_size))
-        history.append(
-            rollouts=i + 1, steps=i + 1, outcome=outcome,
-            grad_norm=abs(outcome) * float(np.linalg.norm(phis[i])), step_size=step_size,
-        )  # fmt: skip
-        if file is not None and ((i + 1) % every == 0 or i + 1 == sb.shape[0]):
-            records = history.arrays()
-            meta = {"config": config, "trials": i + 1, "rng": rng.bit_generator.state,
-                    "history": list(records)}  # fmt: skip
-            write_checkpoint(file, meta, {
-                "thetas": np.array(thetas), "controls": controls[: i + 1],
-                "states": sb[: i + 1], **{f"history/{k}": v for k, v in records.items()},
-            })  # fmt: skip
-    records = history.arrays()
-    return LearningResult(
-        thetas=np.array(thetas),
-        costs=(records["outcome"] != JUMP_SUCCESS).astype(float),
-        history=records,
-        controls=controls,
-    )
 
+    fields = ("rollouts", "steps", "outcome", "grad_norm", "step_size")
 
-_JUMP_FIELDS = ("rollouts", "steps", "outcome", "grad_norm", "step_size")
+    update = staticmethod(jump_sign_update)
 
+    def __init__(self, *, step_size: float, states: ArrayLike | None = None) -> None:
+        self.step_size = nonnegative(step_size, "step_size")
+        self.states = None if states is None else np.array(states, dtype=float)
+        self.steps_done = 0
 
-def _load_jump(file, config, sb, controls, history, rng):
-    """Restore a checkpoint of this configuration (controls, history, generator); the
-    trials done and θ before each and after the last."""
-    data, meta = read_checkpoint(file, config, "another toy, step_size, seed or theta0")
-    d = len(json.loads(config)["theta0"])
-    try:
-        i = int(meta["trials"])
-        thetas = np.asarray(data["thetas"], dtype=float)
-        done = np.asarray(data["controls"], dtype=float)
-        trials = np.asarray(data["states"], dtype=float)
+    def __repr__(self) -> str:
+        return f"JumpSignRule(step_size={self.step_size})"
+
+    def begin(self, task: JumpTask, theta0: ArrayLike, n_steps: int, rng) -> None:
+        """Check the fit and set up ``n_steps`` trials.
+
+        Parameters
+        ----------
+        task : JumpTask
+            The toy and its training states (:func:`fepg.tasks.jump_task`).
+        theta0 : array_like, shape (d,)
+            E.g. ``task.theta0`` (no weight shift).
+        n_steps : int
+            Trials, at most the number of training states.
+        rng : numpy.random.Generator
+            The execution noise.
+        """
+        if not isinstance(task, JumpTask):
+            raise TypeError(f"task must be a JumpTask, got {type(task).__name__}")
+        toy = task.toy
+        theta = parameters(theta0, (toy.n_features,), "theta0")
+        sb, _ = toy.check_states(task.train_states if self.states is None else self.states)
+        if n_steps > sb.shape[0]:
+            raise ValueError(
+                f"n_steps: the jump has {sb.shape[0]} training states, one trial each; got "
+                f"n_steps = {n_steps}"
+            )
+        self.toy, self.rng, self.sb, self.n_trials = toy, rng, sb, n_steps
+        self.theta_shape = theta.shape
+        self.phis = toy.features(sb)
+        self.thetas, self.controls, self.outcomes = [theta], np.empty(n_steps), []
+        self.steps_done = 0
+
+    def state(self) -> dict:
+        """The trials so far: ``controls`` (i,), ``states`` (i, 4) and ``outcomes`` (i,).
+
+        Returns
+        -------
+        dict
+        """
+        i = self.steps_done
+        return {"controls": self.controls[:i].copy(), "states": self.sb[:i].copy(),
+                "outcomes": np.array(self.outcomes[:i], dtype=float)}  # fmt: skip
+
+    def load_state(self, state: dict) -> None:
+        """Continue from a :meth:`state` (with ``"thetas"`` (i+1, d) and ``"steps"`` i).
+
+        Parameters
+        ----------
+        state : dict
+            From :meth:`state`, and the checkpoint's θ so far.
+        """
+        i, d = int(state["steps"]), self.theta_shape[0]
+        thetas = np.asarray(state["thetas"], dtype=float)
+        done = np.asarray(state["controls"], dtype=float)
+        trials = np.asarray(state["states"], dtype=float)
         if thetas.shape != (i + 1, d) or done.shape != (i,) or trials.shape != (i, 4):
             raise ValueError(
                 f"{i} trials need thetas ({i + 1}, {d}), controls ({i},) and states ({i}, 4), "
                 f"got {thetas.shape}, {done.shape}, {trials.shape}"
             )
-        if not (np.all(np.isfinite(thetas)) and np.all(np.isfinite(done))):
-            raise ValueError("thetas or controls hold NaN or inf")
-        columns = history_columns(data, meta["history"], i)
-        if "seconds" not in columns:
-            raise KeyError("history/seconds")
-        restore_generator(rng, meta["rng"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise FileFormatError(f"checkpoint {file} is damaged: {exc!r}") from None
-    if i > sb.shape[0]:
-        raise ValueError(
-            f"checkpoint {file} holds {i} trials, more than the {sb.shape[0]} training states"
-        )
-    if not np.array_equal(trials, sb[:i]):
-        raise ValueError(
-            f"checkpoint {file} was written for other training states: its {i} states are "
-            f"not the first {i} given"
-        )
-    controls[:i] = done
-    history.restore(columns)
-    return i, list(thetas)
+        codes = np.asarray(state["outcomes"], dtype=float)
+        if (
+            codes.shape != (i,)
+            or not np.isin(codes, (JUMP_SHORT, JUMP_SUCCESS, JUMP_FLIPPED)).all()
+        ):
+            raise ValueError(f"outcomes must hold {i} codes of -1, 0 or 1, got {codes.shape}")
+        if not np.all(np.isfinite(done)):
+            raise ValueError("controls hold NaN or inf")
+        if not np.array_equal(trials, self.sb[:i]):
+            raise ConfigurationError(
+                f"was written for other training states: its {i} states are not the first {i} given"
+            )
+        self.controls[:i], self.thetas, self.steps_done = done, list(thetas), i
+        self.outcomes = [int(c) for c in codes]
+
+    def run(self, report) -> None:
+        """Make the trials.
+
+        Parameters
+        ----------
+        report : callable
+            ``report(record) -> bool`` after every trial; True stops.
+        """
+        for i in range(self.steps_done, self.n_trials):
+            theta, phi = self.thetas[-1], self.phis[i]
+            self.controls[i] = theta @ phi
+            outcome = int(self.toy.outcome(self.sb[i], self.controls[i], seed=self.rng))
+            self.thetas.append(jump_sign_update(theta, phi, outcome, self.step_size))
+            self.outcomes.append(outcome)
+            self.steps_done = i + 1
+            record = {"rollouts": i + 1, "steps": i + 1, "outcome": outcome,
+                      "grad_norm": abs(outcome) * float(np.linalg.norm(phi)),
+                      "step_size": self.step_size}  # fmt: skip
+            if report(record):
+                return
+
+    def outcome(self) -> dict:
+        """The trials so far as :class:`fepg.train.LearningResult` fields.
+
+        Returns
+        -------
+        dict
+        """
+        i = self.steps_done
+        failures = (np.array(self.outcomes[:i]) != JUMP_SUCCESS).astype(float)
+        return {"thetas": np.array(self.thetas), "costs": failures,
+                "controls": self.controls[:i].copy()}  # fmt: skip

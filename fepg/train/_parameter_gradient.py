@@ -38,7 +38,7 @@ class ParameterGradient(MethodBase):
         The estimator (its ``symmetric`` decides the sampling; its ``baseline``).
     theta0 : array_like, shape (P,)
         μ₀, the start.
-    std0 : float or array_like, shape (P,)
+    exploration : float or array_like, shape (P,)
         σ₀ > 0 in every entry.
     step_size : float
         α > 0 of the mean's step.
@@ -58,7 +58,7 @@ class ParameterGradient(MethodBase):
         self,
         estimator: PGPE,
         theta0: ArrayLike,
-        std0: ArrayLike,
+        exploration: ArrayLike,
         *,
         step_size: float,
         n_rollouts: int = 20,
@@ -72,7 +72,7 @@ class ParameterGradient(MethodBase):
                 f"estimator must be a fepg.gradients.PGPE, got {type(estimator).__name__}"
             )
         self.estimator = estimator
-        self._mean, self._std = start(theta0, std0)
+        self._mean, self._std = start(theta0, exploration)
         self.step_size = positive(step_size, "step_size")
         self.n_rollouts = count(n_rollouts, "n_rollouts", minimum=2)
         if estimator.symmetric and self.n_rollouts % 2:

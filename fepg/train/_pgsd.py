@@ -1,7 +1,8 @@
-"""PGSD and true-gradient learning loops: receding-horizon online updates and episodic updates.
+"""PGSD and the true gradient as learners: receding-horizon updates and one per episode.
 
-Both loops take a :class:`fepg.tasks.TrackingTask` (system, features, Q, R, mask and
-an optional control cost) and an estimator, :class:`fepg.gradients.SignedDerivative`
+Both learners (:class:`RecedingHorizon`, :class:`EpisodeGradient`, run by
+:func:`fepg.train.run_online`) take a :class:`fepg.tasks.TrackingTask` (system, features,
+Q, R, mask and an optional control cost) and an estimator, :class:`fepg.gradients.SignedDerivative`
 (PGSD) or :class:`fepg.gradients.ModelGradient` (the true gradient from the system's
 exact Jacobians). The control cost's gradient w.r.t. each u_t is exact (it needs no
 model), so it is added, halved like the quadratic terms of
@@ -15,31 +16,17 @@ Only the direct dependence of the control cost on u_t is differentiated (as for 
 
 from __future__ import annotations
 
-import json
-from os import PathLike
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fepg.gradients import ModelGradient, SignedDerivative
-from fepg.sde import SeedLike
 from fepg.sde.checks import count, nonnegative
-from fepg.sde.checks import seed as check_seed
-from fepg.sde.files import FileFormatError
 from fepg.systems import Trajectory, closed_loop_rollout, multi_step_jacobians
 from fepg.tasks import TrackingTask
 
-from ._checkpoint import (
-    checkpoint_file,
-    history_columns,
-    read_checkpoint,
-    restore_generator,
-    seed_key,
-    write_checkpoint,
-)
-from ._result import History, LearningResult
+from ._result import Halt
 
-__all__ = ["run_episodic", "run_online"]
+__all__ = ["EpisodeGradient", "RecedingHorizon"]
 
 
 class _RecordingPolicy:
@@ -98,7 +85,7 @@ def _window_gradient(task, estimator, theta, window, t0, prev=None) -> NDArray[n
     return grad
 
 
-def _check(estimator, task, theta0, step_size):
+def _check(estimator, task, theta0):
     if not isinstance(estimator, (SignedDerivative, ModelGradient)):
         raise TypeError(
             f"estimator must be a SignedDerivative or ModelGradient, got {type(estimator).__name__}"
@@ -117,260 +104,328 @@ def _check(estimator, task, theta0, step_size):
             f"estimator's Q {estimator.Q.shape} and R {estimator.R.shape} do not fit the "
             f"{task.name} task's {n} states and {m} controls"
         )
-    return task.check_theta(theta0, "theta0"), nonnegative(step_size, "step_size")
+    return task.check_theta(theta0, "theta0")
 
 
-def run_online(
-    estimator: SignedDerivative | ModelGradient,
-    task: TrackingTask,
-    theta0: ArrayLike,
-    *,
-    step_size: float,
-    n_steps: int,
-    seed: SeedLike = None,
-    exploration: float = 0.0,
-    s0: ArrayLike | None = None,
-    checkpoint: str | PathLike | None = None,
-    checkpoint_every: int = 500,
-) -> LearningResult:
-    """Receding-horizon PGSD (or true-gradient PG) along one ongoing trajectory.
+class RecedingHorizon:
+    """PGSD (or the true gradient) along one ongoing trajectory, updating at every step.
 
     At step k: ``u_k = θᵀ φ(t_k, s_k) + exploration · ε_k``, ``s_{k+1} =
     step(t_k, s_k, u_k, ξ_k)`` (:func:`fepg.systems.closed_loop_rollout`: ξ_k, then
     ε_k); once H+1 states exist, θ ← θ − α G on the window ``s_{k+1−H} .. s_{k+1}``
-    (Algorithm 1 with the latest H steps), masked entries kept at zero.
+    (Algorithm 1 with the latest H steps), masked entries kept at zero. With a control
+    cost, the window's first control has its change measured from the control before the
+    window. Run it with :func:`fepg.train.run_online` (``n_steps``: the trajectory's
+    length N); it can be checkpointed mid-trajectory.
 
     Parameters
     ----------
     estimator : SignedDerivative or ModelGradient
         Carries S (or uses the system's exact Jacobians), Q, R and H
         (``task.signed_derivative()``, ``task.model_gradient()``).
-    task : TrackingTask
-        System, features, mask and control cost (e.g. :func:`fepg.tasks.arm_tracking`).
-        With a control cost, the window's first control has its change measured from
-        the control before the window.
-    theta0 : array_like, shape (d, m)
-        E.g. ``task.theta0``.
     step_size : float
         α >= 0.
-    n_steps : int
-        N, the length of the trajectory.
-    seed : int, Generator, SeedSequence or None
-        Noise of the system (ξ) and of the exploration, drawn from one generator,
-        ``numpy.random.default_rng(seed)``. With ``checkpoint``: an int or SeedSequence.
     exploration : float
-        Standard deviation of Gaussian noise added to the controls.
+        Standard deviation of Gaussian noise added to the controls; default 0.
     s0 : array_like, shape (n,), optional
         Initial state; the reference's first state by default.
-    checkpoint : path, optional
-        ``.npz`` (appended when missing) written atomically every ``checkpoint_every``
-        steps and after the last, and resumed from if it exists: the trajectory so far
-        (states (k+1, n), controls (k, m), ξ (k, n_noise)), φ (k, d), θ before each step
-        and the current θ (k+1, d, m), the history and the generator's state (JSON, no
-        pickle). A resumed run gives the uninterrupted run's thetas, costs, states,
-        controls and history bit for bit (but the wall times), also when resumed with a
-        larger ``n_steps`` (N is the budget, not part of the configuration). A checkpoint
-        of another configuration (task, estimator, step_size, seed, exploration, s0,
-        θ₀) is refused with the settings that differ named, one of more than N steps
-        too.
-    checkpoint_every : int
-        >= 1, steps between checkpoints (each one writes the whole run so far).
 
-    Returns
-    -------
-    LearningResult
-        ``costs`` (N,): C_k = e_kᵀ Q e_k + u_kᵀ R u_k (+ the control cost c_k) with the
-        task's Q and R; ``tracking`` the e_kᵀ Q e_k part; ``thetas`` (N+1, d, m) θ
-        before each step and after the last; ``states`` (N+1, n), ``controls`` (N, m);
-        ``history`` per update (one per step from step H−1 on) with ``"step"``.
-
-    Raises
-    ------
-    FloatingPointError
-        If the state diverges (lower ``step_size``).
+    Notes
+    -----
+    The result's ``costs`` (N,) are C_k = e_kᵀ Q e_k + u_kᵀ R u_k (+ the control cost c_k)
+    with the task's Q and R; ``tracking`` the e_kᵀ Q e_k part; ``thetas`` (N+1, d, m) θ
+    before each step and after the last; ``states`` (N+1, n), ``controls`` (N, m); the
+    history has one record per update (one per step from step H−1 on) with ``"step"``.
     """
-    theta, step_size = _check(estimator, task, theta0, step_size)
-    n_steps = count(n_steps, "n_steps")
-    exploration = nonnegative(exploration, "exploration")
-    every = count(checkpoint_every, "checkpoint_every")
-    file = None if checkpoint is None else checkpoint_file(checkpoint, seed, generator=False)
-    h, dt = estimator.horizon, task.dt
-    start = task.start_state(s0)
-    rng = np.random.default_rng(check_seed(seed))
-    refs = task.targets(n_steps)
-    policy = _RecordingPolicy(task.features, theta, n_steps)
-    history = History(*_ONLINE_FIELDS)
-    config, prefix = None, None
-    if file is not None:
-        config = json.dumps(
-            {"loop": "run_online", "estimator": repr(estimator), "task": task.fingerprint(),
-             "theta0": theta.tolist(), "step_size": step_size, "seed": seed_key(seed),
-             "exploration": exploration, "s0": start.tolist()}, sort_keys=True
-        )  # fmt: skip
-        if file.exists():
-            prefix = _load_online(file, config, n_steps, h, policy, history, rng, task)
 
-    def learn(k: int, traj: Trajectory) -> None:
-        if k + 1 >= h:
-            w, wu = slice(k + 1 - h, k + 2), slice(k + 1 - h, k + 1)
-            window = (traj.states[w], traj.controls[wu], refs[w], policy.phis[wu], traj.xi[wu])
-            prev = traj.controls[k - h] if k >= h else None
-            grad = _window_gradient(task, estimator, policy.theta, window, (k + 1 - h) * dt, prev)
-            policy.theta = policy.theta - step_size * grad.reshape(theta.shape)
-            history.append(
-                rollouts=1, steps=k + 1, step=k, grad_norm=float(np.linalg.norm(grad)),
-                step_size=step_size,
+    fields = ("rollouts", "steps", "step", "grad_norm", "step_size")
+
+    def __init__(
+        self,
+        estimator: SignedDerivative | ModelGradient,
+        *,
+        step_size: float,
+        exploration: float = 0.0,
+        s0: ArrayLike | None = None,
+    ) -> None:
+        if not isinstance(estimator, (SignedDerivative, ModelGradient)):
+            raise TypeError(
+                "estimator must be a SignedDerivative or ModelGradient, got "
+                f"{type(estimator).__name__}"
+            )
+        self.estimator = estimator
+        self.step_size = nonnegative(step_size, "step_size")
+        self.exploration = nonnegative(exploration, "exploration")
+        self.s0 = None if s0 is None else np.array(s0, dtype=float)
+        self.steps_done = 0
+
+    def __repr__(self) -> str:
+        s0 = None if self.s0 is None else self.s0.tolist()
+        return (
+            f"RecedingHorizon({self.estimator!r}, step_size={self.step_size}, "
+            f"exploration={self.exploration}, s0={s0})"
+        )
+
+    def begin(self, task: TrackingTask, theta0: ArrayLike, n_steps: int, rng) -> None:
+        """Check the fit and set up a trajectory of ``n_steps`` steps.
+
+        Parameters
+        ----------
+        task : TrackingTask
+            System, features, mask and control cost (e.g. :func:`fepg.tasks.arm_tracking`).
+        theta0 : array_like, shape (d, m)
+            E.g. ``task.theta0``.
+        n_steps : int
+            N, the length of the trajectory.
+        rng : numpy.random.Generator
+            The source of ξ and ε.
+        """
+        theta = _check(self.estimator, task, theta0)
+        h = self.estimator.horizon
+        if n_steps < h:
+            raise ValueError(
+                f"n_steps: the first update of RecedingHorizon needs H = {h} steps, got "
+                f"n_steps = {n_steps}"
+            )
+        self.task, self.rng, self.n_steps = task, rng, n_steps
+        self.theta_shape = theta.shape
+        self.start = task.start_state(self.s0)
+        self.refs = task.targets(n_steps)
+        self.policy = _RecordingPolicy(task.features, theta, n_steps)
+        self.policy.thetas[0] = theta
+        self.prefix: Trajectory | None = None
+        self.traj: Trajectory | None = None
+        self.steps_done = 0
+
+    def state(self) -> dict:
+        """The trajectory so far: ``states`` (k+1, n), ``controls`` (k, m), ``xi``
+        (k, n_noise) and ``phis`` (k, d).
+
+        Returns
+        -------
+        dict
+        """
+        k, traj = self.steps_done, self.traj
+        if traj is None:
+            traj = self.prefix if self.prefix is not None else Trajectory(
+                self.start[None], np.empty((0, self.task.system.n_controls)),
+                np.empty((0, self.task.system.n_noise)),
             )  # fmt: skip
-        if file is not None and ((k + 1) % every == 0 or k + 1 == n_steps):
-            _save_online(file, config, k + 1, traj, policy, history, rng)
+        return {"states": np.array(traj.states[: k + 1]), "controls": np.array(traj.controls[:k]),
+                "xi": np.array(traj.xi[:k]), "phis": self.policy.phis[:k].copy()}  # fmt: skip
 
-    try:
-        traj = closed_loop_rollout(
-            task.system, policy, start, n_steps, seed=rng, exploration=exploration,
-            on_step=learn, prefix=prefix,
-        )  # fmt: skip
-    except FloatingPointError as exc:
-        raise FloatingPointError(f"{exc}; lower step_size") from None
-    policy.thetas[-1] = policy.theta
-    return LearningResult(
-        thetas=policy.thetas,
-        costs=task.step_costs(traj.states, traj.controls),
-        history=history.arrays(),
-        tracking=task.step_costs(traj.states, traj.controls, tracking=True),
-        states=traj.states,
-        controls=traj.controls,
-    )
+    def load_state(self, state: dict) -> None:
+        """Continue from a :meth:`state` (with ``"thetas"`` (k+1, d, m) and ``"steps"`` k).
 
-
-_ONLINE_FIELDS = ("rollouts", "steps", "step", "grad_norm", "step_size")
-
-
-def _save_online(file, config, k, traj, policy, history, rng) -> None:
-    """The checkpoint after step k − 1: the first k steps, θ, the history, the generator."""
-    records = history.arrays()
-    meta = {"config": config, "steps": k, "rng": rng.bit_generator.state,
-            "history": list(records)}  # fmt: skip
-    arrays = {
-        "states": traj.states[: k + 1], "controls": traj.controls[:k], "xi": traj.xi[:k],
-        "phis": policy.phis[:k], "thetas": np.concatenate([policy.thetas[:k], [policy.theta]]),
-        **{f"history/{name}": v for name, v in records.items()},
-    }  # fmt: skip
-    write_checkpoint(file, meta, arrays)
-
-
-def _load_online(file, config, n_steps, h, policy, history, rng, task) -> Trajectory:
-    """Restore a checkpoint of this configuration into the policy, the history and the
-    generator; the trajectory so far (the rollout's ``prefix``)."""
-    data, meta = read_checkpoint(
-        file, config, "another task, estimator, step_size, seed, exploration, s0 or theta0"
-    )
-    try:
-        k = int(meta["steps"])
-        d, m = policy.thetas.shape[1:]
-        n, q = task.system.n_states, task.system.n_noise
+        Parameters
+        ----------
+        state : dict
+            From :meth:`state`, and the checkpoint's θ so far.
+        """
+        k = int(state["steps"])
+        d, m = self.theta_shape
+        n, q = self.task.system.n_states, self.task.system.n_noise
         shapes = {"states": (k + 1, n), "controls": (k, m), "xi": (k, q), "phis": (k, d),
                   "thetas": (k + 1, d, m)}  # fmt: skip
         arrays = {}
         for name, shape in shapes.items():
-            a = np.asarray(data[name], dtype=float)
+            a = np.asarray(state[name], dtype=float)
             if a.shape != shape or not np.all(np.isfinite(a)):
                 raise ValueError(f"{name} must hold finite numbers of shape {shape}, got {a.shape}")
             arrays[name] = a
-        columns = history_columns(data, meta["history"], max(0, k + 1 - h))
-        if "seconds" not in columns:
-            raise KeyError("history/seconds")
-        restore_generator(rng, meta["rng"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise FileFormatError(f"checkpoint {file} is damaged: {exc!r}") from None
-    if k > n_steps:
-        raise ValueError(
-            f"checkpoint {file} holds {k} steps, more than n_steps = {n_steps}: resume it with "
-            f"n_steps >= {k}"
-        )
-    policy.k = k
-    policy.phis[:k], policy.thetas[:k] = arrays["phis"], arrays["thetas"][:k]
-    policy.theta = arrays["thetas"][k]
-    history.restore(columns)
-    return Trajectory(arrays["states"], arrays["controls"], arrays["xi"])
+        policy = self.policy
+        policy.k = k
+        policy.phis[:k], policy.thetas[:k] = arrays["phis"], arrays["thetas"][:k]
+        policy.theta = arrays["thetas"][k]
+        self.prefix = Trajectory(arrays["states"], arrays["controls"], arrays["xi"])
+        self.steps_done = k
+
+    def run(self, report) -> None:
+        """Roll the trajectory out to N steps, updating θ at every step from H − 1 on.
+
+        Parameters
+        ----------
+        report : callable
+            ``report(record) -> bool`` after every update; True stops.
+        """
+        task, estimator, policy = self.task, self.estimator, self.policy
+        h, dt, refs = estimator.horizon, task.dt, self.refs
+        shape = self.theta_shape
+
+        def learn(k: int, traj: Trajectory) -> None:
+            self.traj, self.steps_done = traj, k + 1
+            if k + 1 >= h:
+                w, wu = slice(k + 1 - h, k + 2), slice(k + 1 - h, k + 1)
+                window = (traj.states[w], traj.controls[wu], refs[w], policy.phis[wu], traj.xi[wu])
+                prev = traj.controls[k - h] if k >= h else None
+                grad = _window_gradient(
+                    task, estimator, policy.theta, window, (k + 1 - h) * dt, prev
+                )
+                new = policy.theta - self.step_size * grad.reshape(shape)
+                if not np.all(np.isfinite(new)):
+                    raise FloatingPointError(f"the update at step {k} made θ NaN or inf")
+                policy.theta = new
+                norm = float(np.linalg.norm(grad))
+                record = {"rollouts": 1, "steps": k + 1, "step": k, "grad_norm": norm,
+                          "step_size": self.step_size}  # fmt: skip
+                if report(record):
+                    raise Halt
+
+        if self.steps_done >= self.n_steps:
+            return
+        try:
+            closed_loop_rollout(
+                task.system, policy, self.start, self.n_steps, seed=self.rng,
+                exploration=self.exploration, on_step=learn, prefix=self.prefix,
+            )  # fmt: skip
+        except Halt:
+            pass
+        except FloatingPointError as exc:
+            raise FloatingPointError(f"{exc}; lower step_size") from None
+
+    def outcome(self) -> dict:
+        """The trajectory so far as :class:`fepg.train.LearningResult` fields.
+
+        Returns
+        -------
+        dict
+        """
+        k = self.steps_done
+        s = self.state()
+        thetas = np.concatenate([self.policy.thetas[:k], [self.policy.theta]])
+        costs = self.task.step_costs(s["states"], s["controls"]) if k else np.empty(0)
+        tracking = (self.task.step_costs(s["states"], s["controls"], tracking=True)
+                    if k else np.empty(0))  # fmt: skip
+        return {"thetas": thetas, "costs": costs, "tracking": tracking,
+                "states": s["states"], "controls": s["controls"]}  # fmt: skip
 
 
-def run_episodic(
-    estimator: SignedDerivative | ModelGradient,
-    task: TrackingTask,
-    theta0: ArrayLike,
-    *,
-    step_size: float,
-    n_updates: int,
-    episode_steps: int,
-    seed: SeedLike = None,
-    exploration: float = 0.0,
-    s0: ArrayLike | None = None,
-) -> LearningResult:
-    """Episodic PGSD: roll out a whole episode with θ fixed, then one update.
+class EpisodeGradient:
+    """PGSD (or the true gradient) with one update per episode: θ fixed within each.
 
-    The gradient of an episode is the estimator's over the full trajectory (horizon
-    sums truncated at its end); every episode starts at ``s0``, t = 0.
+    Each episode of L steps starts at ``s0``, t = 0, and its gradient is the estimator's
+    over the whole trajectory (horizon sums truncated at its end; the control cost over
+    the whole episode, u_0 without a change term). Run it with
+    :func:`fepg.train.run_online`: ``n_steps`` = U · L for U updates.
 
     Parameters
     ----------
     estimator : SignedDerivative or ModelGradient
-        As :func:`run_online` (the control cost: over the whole episode, u_0 without a
-        change term).
-    task : TrackingTask
-        As :func:`run_online`.
-    theta0 : array_like, shape (d, m)
-        As :func:`run_online`.
+        As :class:`RecedingHorizon`.
     step_size : float
-        As :func:`run_online`.
-    n_updates : int
-        U, one per episode.
+        α >= 0.
     episode_steps : int
         L, steps per episode.
-    seed : int, Generator, SeedSequence or None
-        As :func:`run_online`.
     exploration : float
-        As :func:`run_online`.
+        As :class:`RecedingHorizon`.
     s0 : array_like, shape (n,), optional
-        As :func:`run_online`.
+        As :class:`RecedingHorizon`.
 
-    Returns
-    -------
-    LearningResult
-        ``costs`` (U,): mean step cost of each episode (with the control cost);
-        ``tracking`` its state part; ``thetas`` (U+1, d, m); ``states`` and ``controls``
-        of the last episode.
+    Notes
+    -----
+    The result's ``costs`` (U,) are the mean step cost of each episode (with the control
+    cost), ``tracking`` their state part, ``thetas`` (U+1, d, m), ``states`` and
+    ``controls`` those of the last episode.
     """
-    theta, step_size = _check(estimator, task, theta0, step_size)
-    n_updates, steps = count(n_updates, "n_updates"), count(episode_steps, "episode_steps")
-    s_init = task.start_state(s0)
-    rng = np.random.default_rng(check_seed(seed))
-    refs = task.targets(steps)
-    thetas = [theta]
-    costs, tracking = np.empty(n_updates), np.empty(n_updates)
-    history = History("rollouts", "steps", "grad_norm", "step_size")
-    for e in range(n_updates):
-        policy = _RecordingPolicy(task.features, theta, steps)
-        try:
-            traj = closed_loop_rollout(
-                task.system, policy, s_init, steps, seed=rng, exploration=exploration
+
+    fields = ("rollouts", "steps", "grad_norm", "step_size")
+
+    def __init__(
+        self,
+        estimator: SignedDerivative | ModelGradient,
+        *,
+        step_size: float,
+        episode_steps: int,
+        exploration: float = 0.0,
+        s0: ArrayLike | None = None,
+    ) -> None:
+        if not isinstance(estimator, (SignedDerivative, ModelGradient)):
+            raise TypeError(
+                "estimator must be a SignedDerivative or ModelGradient, got "
+                f"{type(estimator).__name__}"
             )
-        except FloatingPointError as exc:
-            raise FloatingPointError(f"{exc} in episode {e}; lower step_size") from None
-        costs[e] = task.step_costs(traj.states, traj.controls).mean()
-        tracking[e] = task.step_costs(traj.states, traj.controls, tracking=True).mean()
-        window = (traj.states, traj.controls, refs, policy.phis, traj.xi)
-        grad = _window_gradient(task, estimator, theta, window, 0.0)
-        theta = theta - step_size * grad.reshape(theta.shape)
-        thetas.append(theta)
-        history.append(
-            rollouts=e + 1, steps=(e + 1) * steps, grad_norm=float(np.linalg.norm(grad)),
-            step_size=step_size,
-        )  # fmt: skip
-    return LearningResult(
-        thetas=np.array(thetas),
-        costs=costs,
-        history=history.arrays(),
-        tracking=tracking,
-        states=traj.states,
-        controls=traj.controls,
-    )
+        self.estimator = estimator
+        self.step_size = nonnegative(step_size, "step_size")
+        self.episode_steps = count(episode_steps, "episode_steps")
+        self.exploration = nonnegative(exploration, "exploration")
+        self.s0 = None if s0 is None else np.array(s0, dtype=float)
+        self.steps_done = 0
+
+    def __repr__(self) -> str:
+        return (
+            f"EpisodeGradient({self.estimator!r}, step_size={self.step_size}, "
+            f"episode_steps={self.episode_steps}, exploration={self.exploration})"
+        )
+
+    def begin(self, task: TrackingTask, theta0: ArrayLike, n_steps: int, rng) -> None:
+        """Check the fit and set up ``n_steps // episode_steps`` episodes.
+
+        Parameters
+        ----------
+        task : TrackingTask
+            As :class:`RecedingHorizon`.
+        theta0 : array_like, shape (d, m)
+            E.g. ``task.theta0``.
+        n_steps : int
+            The budget: at least one episode.
+        rng : numpy.random.Generator
+            The source of ξ and ε.
+        """
+        theta = _check(self.estimator, task, theta0)
+        if n_steps < self.episode_steps:
+            raise ValueError(
+                f"n_steps: one update of EpisodeGradient needs an episode of "
+                f"{self.episode_steps} steps, got n_steps = {n_steps}"
+            )
+        self.task, self.rng = task, rng
+        self.theta_shape = theta.shape
+        self.n_updates = n_steps // self.episode_steps
+        self.start = task.start_state(self.s0)
+        self.refs = task.targets(self.episode_steps)
+        self.thetas, self.costs, self.tracking = [theta], [], []
+        self.traj: Trajectory | None = None
+        self.steps_done = 0
+
+    def run(self, report) -> None:
+        """Run the episodes, one update after each.
+
+        Parameters
+        ----------
+        report : callable
+            ``report(record) -> bool`` after every update; True stops.
+        """
+        task, steps = self.task, self.episode_steps
+        for e in range(len(self.costs), self.n_updates):
+            theta = self.thetas[-1]
+            policy = _RecordingPolicy(task.features, theta, steps)
+            try:
+                traj = closed_loop_rollout(
+                    task.system, policy, self.start, steps, seed=self.rng,
+                    exploration=self.exploration,
+                )  # fmt: skip
+            except FloatingPointError as exc:
+                raise FloatingPointError(f"{exc} in episode {e}; lower step_size") from None
+            self.costs.append(task.step_costs(traj.states, traj.controls).mean())
+            self.tracking.append(task.step_costs(traj.states, traj.controls, tracking=True).mean())
+            window = (traj.states, traj.controls, self.refs, policy.phis, traj.xi)
+            grad = _window_gradient(task, self.estimator, theta, window, 0.0)
+            self.thetas.append(theta - self.step_size * grad.reshape(theta.shape))
+            self.traj, self.steps_done = traj, (e + 1) * steps
+            norm = float(np.linalg.norm(grad))
+            record = {"rollouts": e + 1, "steps": (e + 1) * steps, "grad_norm": norm,
+                      "step_size": self.step_size}  # fmt: skip
+            if report(record):
+                return
+
+    def outcome(self) -> dict:
+        """The episodes so far as :class:`fepg.train.LearningResult` fields.
+
+        Returns
+        -------
+        dict
+        """
+        traj = self.traj
+        return {"thetas": np.array(self.thetas), "costs": np.array(self.costs, dtype=float),
+                "tracking": np.array(self.tracking, dtype=float),
+                "states": None if traj is None else traj.states,
+                "controls": None if traj is None else traj.controls}  # fmt: skip

@@ -110,7 +110,7 @@ class PI2(DiagonalSearch):
     ----------
     theta0 : array_like, shape (P,)
         θ₀, the start.
-    std0 : float or array_like, shape (P,)
+    exploration : float or array_like, shape (P,)
         σ₀ > 0 in every entry: the std of ε_{i,t}.
     n_steps : int
         N >= 1, the steps of every rollout (the task's).
@@ -126,10 +126,12 @@ class PI2(DiagonalSearch):
         Seed of the method's own Generator.
     """
 
+    weights = staticmethod(pi2_weights)
+
     def __init__(
         self,
         theta0: ArrayLike,
-        std0: ArrayLike,
+        exploration: ArrayLike,
         n_steps: int,
         *,
         n_rollouts: int = 10,
@@ -138,7 +140,7 @@ class PI2(DiagonalSearch):
         min_std: ArrayLike = 0.0,
         seed: SeedLike = None,
     ) -> None:
-        self._mean, self._std = start(theta0, std0)
+        self._mean, self._std = start(theta0, exploration)
         self.n_steps = count(n_steps, "n_steps")
         self.n_rollouts = count(n_rollouts, "n_rollouts")
         self.eliteness = eliteness_value(eliteness)

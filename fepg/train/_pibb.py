@@ -82,7 +82,7 @@ class PIBB(GaussianSearch):
     ----------
     theta0 : array_like, shape (P,)
         μ₀, the start.
-    std0 : float or array_like, shape (P,)
+    exploration : float or array_like, shape (P,)
         Σ₀ = diag(std0²), every entry > 0.
     n_rollouts : int
         K >= 2 samples (rollouts) per update; default 10.
@@ -102,10 +102,12 @@ class PIBB(GaussianSearch):
         Seed of the method's own Generator.
     """
 
+    weights = staticmethod(pibb_weights)
+
     def __init__(
         self,
         theta0: ArrayLike,
-        std0: ArrayLike,
+        exploration: ArrayLike,
         *,
         n_rollouts: int = 10,
         eliteness: float = 10.0,
@@ -116,7 +118,7 @@ class PIBB(GaussianSearch):
         covariance: Literal["diagonal", "full"] = "diagonal",
         seed: SeedLike = None,
     ) -> None:
-        super().__init__(theta0, std0, n_rollouts, covariance, seed)
+        super().__init__(theta0, exploration, n_rollouts, covariance, seed)
         self.eliteness = eliteness_value(eliteness)
         if covariance_update not in PIBB_COVARIANCE_UPDATES:
             raise ValueError(

@@ -17,7 +17,7 @@ costs are turned into returns R_j ∈ [e^{−h}, 1] by the normalised exponentia
 when their costs are equal). ``eliteness=math.inf`` gives all the weight to the
 lowest cost. Since Σ_j w_j = 1 with w_j = R_j / Σ R, μ' = Σ_j w_j θ_j.
 
-The exploration is fixed (``std_update="fixed"``, σ = std0, the paper's basic form)
+The exploration is fixed (``std_update="fixed"``, σ = exploration, the paper's basic form)
 or adapted by the same weighting about the old mean (``"adapt"``, as the variance
 update of Kober's reference code)::
 
@@ -67,7 +67,7 @@ class PoWER(DiagonalSearch):
     ----------
     theta0 : array_like, shape (P,)
         μ₀, the start.
-    std0 : float or array_like, shape (P,)
+    exploration : float or array_like, shape (P,)
         σ₀ > 0 in every entry (diagonal exploration).
     n_rollouts : int
         K >= 1 samples (rollouts) per update; default 10.
@@ -89,7 +89,7 @@ class PoWER(DiagonalSearch):
     def __init__(
         self,
         theta0: ArrayLike,
-        std0: ArrayLike,
+        exploration: ArrayLike,
         *,
         n_rollouts: int = 10,
         n_best: int = 10,
@@ -99,7 +99,7 @@ class PoWER(DiagonalSearch):
         min_std: ArrayLike = 0.0,
         seed: SeedLike = None,
     ) -> None:
-        self._mean, self._std = start(theta0, std0)
+        self._mean, self._std = start(theta0, exploration)
         self.n_rollouts = count(n_rollouts, "n_rollouts")
         self.n_best = count(n_best, "n_best")
         self.eliteness = eliteness_value(eliteness)

@@ -1,6 +1,6 @@
 """REINFORCE with Gaussian parameter noise: the PGSD paper's comparator on the arm (§IV-A).
 
-The policy is the linear ``u = θᵀ φ(t, s)`` of :func:`run_online`. As in the
+The policy is the linear ``u = θᵀ φ(t, s)`` of :class:`fepg.train.RecedingHorizon`. As in the
 paper ("for algorithms that require a stochastic policy, we added Gaussian
 noise to the parameters"), exploration perturbs the *parameters*, once per
 episode: episode i runs ``θ_i = θ + σ ε_i``, ``ε_i ~ N(0, I)`` of shape (d, m),
@@ -17,7 +17,7 @@ objective differs from J by a constant, so ĝ is then unbiased for the exact ∇
 (tested in closed form). Parameter noise rather than per-step action noise is the paper's choice and
 keeps the score's variance independent of the episode length.
 
-:func:`run_reinforce` steps ``θ ← θ − α ĝ`` in two modes:
+:class:`Reinforce` steps ``θ ← θ − α ĝ`` in two modes:
 
 - ``resets=False`` ("without resets"): every episode starts at the lap start
   ``s0`` at t = 0 and lasts ``episode_steps`` (one lap by default).
@@ -36,11 +36,11 @@ rollouts of L steps. Its costs are the learning curve: without resets, the mean
 step cost of each update's nominal rollout; with resets, the per-step cost of the
 ongoing nominal trajectory, which the result keeps whole.
 
-:func:`run_reinforce_online` is REINFORCE on one ongoing trajectory with no resets
+:class:`OnlineReinforce` is REINFORCE on one ongoing trajectory with no resets
 and no simulator at all, the setting of the online PGSD loop: the K episodes of an
 update are K consecutive L-step pieces of the single trajectory, each run with its
 own perturbed θ_i and starting where the previous one ended. Its learning curve is
-the per-step cost of that trajectory, on the same time axis as :func:`run_online`.
+the per-step cost of that trajectory, on the same time axis as :class:`RecedingHorizon`.
 The episodes of an update start from different states, so the baseline removes
 less of J_i's variance: this is what the resets buy.
 """
@@ -57,12 +57,10 @@ from fepg.sde.checks import seed as check_seed
 from fepg.systems import closed_loop_rollout
 from fepg.tasks import TrackingTask
 
-from ._result import History, LearningResult
-
-__all__ = ["reinforce_gradient", "run_reinforce", "run_reinforce_online"]
+__all__ = ["OnlineReinforce", "Reinforce", "reinforce_gradient"]
 
 
-def _check(estimator, task, theta, sigma, n_rollouts, name="theta"):
+def _check(estimator, task, theta, exploration, n_rollouts, name="theta"):
     if not isinstance(estimator, LikelihoodRatio):
         raise TypeError(f"estimator must be a LikelihoodRatio, got {type(estimator).__name__}")
     if not isinstance(task, TrackingTask):
@@ -74,7 +72,7 @@ def _check(estimator, task, theta, sigma, n_rollouts, name="theta"):
         )
     return (
         task.check_theta(theta, name),
-        positive(sigma, "sigma"),
+        positive(exploration, "exploration"),
         count(n_rollouts, "n_rollouts", minimum=2),
     )
 
@@ -113,7 +111,7 @@ def reinforce_gradient(
     task: TrackingTask,
     theta: ArrayLike,
     *,
-    sigma: float,
+    exploration: float,
     n_rollouts: int,
     episode_steps: int,
     seed: SeedLike = None,
@@ -130,8 +128,8 @@ def reinforce_gradient(
     task : TrackingTask
         System, features (with the reference) and the cost's Q and R.
     theta : array_like, shape (d, m)
-    sigma : float
-        Parameter-noise standard deviation σ > 0.
+    exploration : float
+        σ > 0, the standard deviation of the parameter noise.
     n_rollouts : int
         K >= 2 episodes.
     episode_steps : int
@@ -152,7 +150,7 @@ def reinforce_gradient(
         ``gradient.reshape(d, m)`` is ĝ; ``per_sample`` (K, d m) the terms
         ``(J_i − b_i) ε_i / σ``; ``value`` the mean episode cost.
     """
-    th, sig, k = _check(estimator, task, theta, sigma, n_rollouts)
+    th, sig, k = _check(estimator, task, theta, exploration, n_rollouts)
     steps = count(episode_steps, "episode_steps")
     t0 = finite(t0, "t0")
     s = task.start_state(s0)
@@ -161,240 +159,361 @@ def reinforce_gradient(
     try:
         traj = _rollouts(task, th + sig * eps, s, float(t0), steps, rng, common_noise)
     except FloatingPointError as exc:
-        raise FloatingPointError(f"a perturbed episode diverged ({exc}); lower sigma") from None
+        raise FloatingPointError(
+            f"a perturbed episode diverged ({exc}); lower exploration"
+        ) from None
     costs = _episode_costs(task, traj.states, traj.controls, float(t0))
     return estimator(costs, parameter_noise_score(eps, sig))
 
 
-def run_reinforce(
-    estimator: LikelihoodRatio,
-    task: TrackingTask,
-    theta0: ArrayLike,
-    *,
-    step_size: float,
-    sigma: float,
-    n_updates: int,
-    n_rollouts: int = 10,
-    episode_steps: int | None = None,
-    resets: bool = False,
-    seed: SeedLike = None,
-    common_noise: bool = False,
-    s0: ArrayLike | None = None,
-) -> LearningResult:
-    """REINFORCE with parameter noise: θ ← θ − α ĝ once per K episodes.
+class Reinforce:
+    """REINFORCE with parameter noise: θ ← θ − α ĝ once per K episodes (module docstring).
 
-    The reference is the one carried by the task's features (``targets(t)``), as in
-    :func:`run_online`; see the module docstring for the two modes.
+    The reference is the one carried by the task's features (``targets(t)``). Each update
+    rolls out K perturbed episodes and the nominal θ alongside, K + 1 rollouts of L steps
+    in one batch; run it with :func:`fepg.train.run_online`, whose ``n_steps`` counts
+    every simulated step: U updates need U (K + 1) L.
 
     Parameters
     ----------
     estimator : LikelihoodRatio
         The estimator of ĝ from the episode costs (its baseline).
-    task : TrackingTask
-    theta0 : array_like, shape (d, m)
     step_size : float
         α >= 0 (ĝ is of a *summed* episode cost, so α scales like 1/L).
-    sigma : float
-        Parameter-noise σ > 0.
-    n_updates : int
-        U.
+    exploration : float
+        σ > 0, the parameter noise.
     n_rollouts : int
-        K >= 2 perturbed episodes per update.
+        K >= 2 perturbed episodes per update; default 10.
     episode_steps : int, optional
         L; one lap (``task.lap_steps``) by default.
     resets : bool
         True: episodes restart from the current state of the ongoing nominal
         trajectory at its current (time-shifted) reference time; False: every
         episode starts at ``s0``, t = 0.
-    seed : int, Generator, SeedSequence or None
-        Per update: ε (K, d, m), then ξ of the K + 1 rollouts step by step.
     common_noise : bool
         All K + 1 rollouts of an update share ξ.
     s0 : array_like, shape (n,), optional
         Lap start; ``task.s0`` by default.
 
-    Returns
-    -------
-    LearningResult
-        Without resets: ``costs`` and ``tracking`` (U,), the mean step cost
-        ``C_k = e_kᵀ Q e_k + u_kᵀ R u_k`` (k = 0 .. L − 1, as :func:`run_episodic`) of
-        the nominal rollout of θ at each update, ``states`` (L+1, n) and ``controls``
-        (L, m) the last nominal rollout. With resets: ``costs`` and ``tracking``
-        (U L,) per step of the ongoing nominal trajectory, ``states`` (U L + 1, n) and
-        ``controls`` (U L, m) all of it. ``history`` adds ``"cost"`` (the nominal mean
-        step cost), ``"episode_costs"`` (U, K) the J_i and ``"start_time"`` (U,).
-
-    Raises
-    ------
-    FloatingPointError
-        If a rollout diverges (lower ``step_size`` or ``sigma``).
+    Notes
+    -----
+    Per update: ε (K, d, m), then ξ of the K + 1 rollouts step by step. Without resets
+    the result's ``costs`` and ``tracking`` (U,) are the mean step cost
+    ``C_k = e_kᵀ Q e_k + u_kᵀ R u_k`` (k = 0 .. L − 1, as :class:`EpisodeGradient`) of the
+    nominal rollout of θ at each update, ``states`` (L+1, n) and ``controls`` (L, m) the
+    last nominal rollout. With resets: ``costs`` and ``tracking`` (U L,) per step of the
+    ongoing nominal trajectory, ``states`` (U L + 1, n) and ``controls`` (U L, m) all of it.
+    The history adds ``"cost"`` (the nominal mean step cost), ``"tracking"``,
+    ``"episode_costs"`` (U, K) the J_i and ``"start_time"`` (U,).
     """
-    theta, sig, k = _check(estimator, task, theta0, sigma, n_rollouts, "theta0")
-    step_size = nonnegative(step_size, "step_size")
-    n_updates = count(n_updates, "n_updates")
-    steps = count(task.lap_steps if episode_steps is None else episode_steps, "episode_steps")
-    resets, common_noise = flag(resets, "resets"), flag(common_noise, "common_noise")
-    s = task.start_state(s0)
-    rng = np.random.default_rng(check_seed(seed))
-    thetas = [theta]
-    history = History("rollouts", "steps", "cost", "tracking", "grad_norm", "step_size")
-    episode_costs, starts, segments = [], [], []
-    t = 0.0
-    for j in range(n_updates):
-        eps = _parameter_noise(rng, task, (k, *theta.shape))
-        batch = np.concatenate([theta[None], theta + sig * eps])
-        try:
-            traj = _rollouts(task, batch, s, t, steps, rng, common_noise)
-        except FloatingPointError as exc:
-            raise FloatingPointError(
-                f"a rollout diverged at update {j} ({exc}); lower step_size or sigma"
-            ) from None
-        nominal = (traj.states[0], traj.controls[0])
-        cost = task.step_costs(*nominal, t)
-        tracking = task.step_costs(*nominal, t, tracking=True)
-        segments.append((nominal, cost, tracking))
-        starts.append(t)
-        episode_costs.append(_episode_costs(task, traj.states[1:], traj.controls[1:], t))
-        grad = estimator(episode_costs[-1], parameter_noise_score(eps, sig)).gradient
-        theta = theta - step_size * grad.reshape(theta.shape)
-        thetas.append(theta)
-        history.append(
-            rollouts=(j + 1) * (k + 1), steps=(j + 1) * (k + 1) * steps, cost=cost.mean(),
-            tracking=tracking.mean(), grad_norm=float(np.linalg.norm(grad)), step_size=step_size,
-        )  # fmt: skip
-        if resets:
-            s, t = traj.states[0, -1], t + steps * task.dt
-    records = history.arrays()
-    records["episode_costs"] = np.array(episode_costs)
-    records["start_time"] = np.array(starts)
-    if resets:
-        states = np.concatenate([segments[0][0][0][:1]] + [seg[0][0][1:] for seg in segments])
-        return LearningResult(
-            thetas=np.array(thetas),
-            costs=np.concatenate([seg[1] for seg in segments]),
-            history=records,
-            tracking=np.concatenate([seg[2] for seg in segments]),
-            states=states,
-            controls=np.concatenate([seg[0][1] for seg in segments]),
+
+    fields = ("rollouts", "steps", "cost", "tracking", "grad_norm", "step_size")
+
+    def __init__(
+        self,
+        estimator: LikelihoodRatio,
+        *,
+        step_size: float,
+        exploration: float,
+        n_rollouts: int = 10,
+        episode_steps: int | None = None,
+        resets: bool = False,
+        common_noise: bool = False,
+        s0: ArrayLike | None = None,
+    ) -> None:
+        if not isinstance(estimator, LikelihoodRatio):
+            raise TypeError(f"estimator must be a LikelihoodRatio, got {type(estimator).__name__}")
+        self.estimator = estimator
+        self.step_size = nonnegative(step_size, "step_size")
+        self.exploration = positive(exploration, "exploration")
+        self.n_rollouts = count(n_rollouts, "n_rollouts", minimum=2)
+        self.episode_steps = (
+            None if episode_steps is None else count(episode_steps, "episode_steps")
         )
-    return LearningResult(
-        thetas=np.array(thetas),
-        costs=records["cost"],
-        history=records,
-        tracking=records["tracking"],
-        states=segments[-1][0][0],
-        controls=segments[-1][0][1],
-    )
+        self.resets, self.common_noise = flag(resets, "resets"), flag(common_noise, "common_noise")
+        self.s0 = None if s0 is None else np.array(s0, dtype=float)
+        self.steps_done = 0
+
+    def __repr__(self) -> str:
+        return (
+            f"Reinforce({self.estimator!r}, step_size={self.step_size}, "
+            f"exploration={self.exploration}, n_rollouts={self.n_rollouts}, "
+            f"episode_steps={self.episode_steps}, resets={self.resets}, "
+            f"common_noise={self.common_noise})"
+        )
+
+    def begin(self, task: TrackingTask, theta0: ArrayLike, n_steps: int, rng) -> None:
+        """Check the fit and set up the updates the budget buys.
+
+        Parameters
+        ----------
+        task : TrackingTask
+            Without a control cost.
+        theta0 : array_like, shape (d, m)
+            The start.
+        n_steps : int
+            The budget, at least one update's (K + 1) L steps.
+        rng : numpy.random.Generator
+            The source of ε and ξ.
+        """
+        theta, _, k = _check(
+            self.estimator, task, theta0, self.exploration, self.n_rollouts, "theta0"
+        )
+        steps = count(
+            task.lap_steps if self.episode_steps is None else self.episode_steps, "episode_steps"
+        )
+        per = (k + 1) * steps
+        if n_steps < per:
+            raise ValueError(
+                f"n_steps: one update of Reinforce needs (n_rollouts + 1) * episode_steps = "
+                f"{per} steps, got n_steps = {n_steps}"
+            )
+        self.task, self.rng, self.steps, self.n_updates = task, rng, steps, n_steps // per
+        self.theta_shape = theta.shape
+        self.s, self.t = task.start_state(self.s0), 0.0
+        self.thetas, self.episode_costs, self.starts, self.segments = [theta], [], [], []
+        self.steps_done = 0
+
+    def run(self, report) -> None:
+        """Make the updates.
+
+        Parameters
+        ----------
+        report : callable
+            ``report(record) -> bool`` after every update; True stops.
+        """
+        task, k, sig, steps = self.task, self.n_rollouts, self.exploration, self.steps
+        for j in range(len(self.segments), self.n_updates):
+            theta = self.thetas[-1]
+            eps = _parameter_noise(self.rng, task, (k, *theta.shape))
+            batch = np.concatenate([theta[None], theta + sig * eps])
+            try:
+                traj = _rollouts(task, batch, self.s, self.t, steps, self.rng, self.common_noise)
+            except FloatingPointError as exc:
+                raise FloatingPointError(
+                    f"a rollout diverged at update {j} ({exc}); lower step_size or exploration"
+                ) from None
+            nominal = (traj.states[0], traj.controls[0])
+            cost = task.step_costs(*nominal, self.t)
+            tracking = task.step_costs(*nominal, self.t, tracking=True)
+            self.segments.append((nominal, cost, tracking))
+            self.starts.append(self.t)
+            self.episode_costs.append(
+                _episode_costs(task, traj.states[1:], traj.controls[1:], self.t)
+            )
+            grad = self.estimator(self.episode_costs[-1], parameter_noise_score(eps, sig)).gradient
+            self.thetas.append(theta - self.step_size * grad.reshape(theta.shape))
+            if self.resets:
+                self.s, self.t = traj.states[0, -1], self.t + steps * task.dt
+            self.steps_done = (j + 1) * (k + 1) * steps
+            record = {
+                "rollouts": (j + 1) * (k + 1),
+                "steps": self.steps_done,
+                "cost": cost.mean(),
+                "tracking": tracking.mean(),
+                "grad_norm": float(np.linalg.norm(grad)),
+                "step_size": self.step_size,
+            }
+            if report(record):
+                return
+
+    def outcome(self) -> dict:
+        """The updates so far as :class:`fepg.train.LearningResult` fields.
+
+        Returns
+        -------
+        dict
+        """
+        segs, k = self.segments, self.n_rollouts
+        extra = {
+            "episode_costs": np.array(self.episode_costs).reshape(-1, k),
+            "start_time": np.array(self.starts, dtype=float),
+        }
+        out = {"thetas": np.array(self.thetas), "history": extra}
+        if not segs:
+            return {**out, "costs": np.empty(0), "tracking": np.empty(0)}
+        if self.resets:
+            states = np.concatenate([segs[0][0][0][:1]] + [seg[0][0][1:] for seg in segs])
+            return {
+                **out,
+                "costs": np.concatenate([seg[1] for seg in segs]),
+                "tracking": np.concatenate([seg[2] for seg in segs]),
+                "states": states,
+                "controls": np.concatenate([seg[0][1] for seg in segs]),
+            }
+        return {
+            **out,
+            "costs": np.array([seg[1].mean() for seg in segs]),
+            "tracking": np.array([seg[2].mean() for seg in segs]),
+            "states": segs[-1][0][0],
+            "controls": segs[-1][0][1],
+        }
 
 
-def run_reinforce_online(
-    estimator: LikelihoodRatio,
-    task: TrackingTask,
-    theta0: ArrayLike,
-    *,
-    step_size: float,
-    sigma: float,
-    n_steps: int,
-    n_rollouts: int = 8,
-    episode_steps: int = 50,
-    seed: SeedLike = None,
-    s0: ArrayLike | None = None,
-) -> LearningResult:
+class OnlineReinforce:
     """REINFORCE without resets along one ongoing trajectory (the online PGSD setting).
 
-    The trajectory is cut into episodes of L steps; episode i runs
-    ``θ + σ ε_i`` from wherever episode i − 1 ended, and after every K episodes
-    ``θ ← θ − α ĝ``. Every step is a real step of the one system: nothing is
-    restarted or simulated on the side.
+    The trajectory is cut into episodes of L steps; episode i runs ``θ + σ ε_i`` from
+    wherever episode i − 1 ended, and after every K episodes ``θ ← θ − α ĝ``. Every step
+    is a real step of the one system: nothing is restarted or simulated on the side.
+    Run it with :func:`fepg.train.run_online` (``n_steps``: the trajectory's length N; a
+    last, incomplete update is not applied).
 
     Parameters
     ----------
     estimator : LikelihoodRatio
-        As :func:`run_reinforce`.
-    task : TrackingTask
-        As :func:`run_reinforce`.
-    theta0 : array_like, shape (d, m)
-        As :func:`run_reinforce`.
+        As :class:`Reinforce`.
     step_size : float
-        As :func:`run_reinforce`.
-    sigma : float
-        As :func:`run_reinforce`.
-    n_steps : int
-        Length N of the trajectory (a last, incomplete update is not applied).
+        As :class:`Reinforce`.
+    exploration : float
+        As :class:`Reinforce`.
     n_rollouts : int
-        K >= 2 episodes per update.
+        K >= 2 episodes per update; default 8.
     episode_steps : int
-        L, steps per episode.
-    seed : int, Generator, SeedSequence or None
-        Per episode: ε_i (d, m), then ξ step by step.
+        L, steps per episode; default 50.
     s0 : array_like, shape (n,), optional
         Initial state; ``task.s0`` by default.
 
-    Returns
-    -------
-    LearningResult
-        ``costs`` and ``tracking`` (N,): per-step cost ``C_k`` of the trajectory
-        (k = 0 .. N − 1, the convention of :func:`run_online`); ``thetas``
-        (U+1, d, m) the unperturbed θ before each update and after the last;
-        ``states`` (N+1, n) and ``controls`` (N, m) the whole trajectory;
-        ``history`` adds ``"episode_costs"`` (U, K) the J_i and ``"start_time"``
-        (U,) when each update's first episode began.
-
-    Raises
-    ------
-    FloatingPointError
-        If the trajectory diverges (lower ``step_size`` or ``sigma``).
+    Notes
+    -----
+    Per episode: ε_i (d, m), then ξ step by step. The result's ``costs`` and
+    ``tracking`` (N,) are the per-step cost ``C_k`` of the trajectory (k = 0 .. N − 1, the
+    convention of :class:`RecedingHorizon`); ``thetas`` (U+1, d, m) the unperturbed θ
+    before each update and after the last; ``states`` (N+1, n) and ``controls`` (N, m) the
+    whole trajectory; the history adds ``"episode_costs"`` (U, K) and ``"start_time"`` (U,).
     """
-    theta, sig, k = _check(estimator, task, theta0, sigma, n_rollouts, "theta0")
-    step_size = nonnegative(step_size, "step_size")
-    n_total, steps = count(n_steps, "n_steps"), count(episode_steps, "episode_steps")
-    rng = np.random.default_rng(check_seed(seed))
-    n, m = task.system.n_states, task.system.n_controls
-    states, controls = np.empty((n_total + 1, n)), np.empty((n_total, m))
-    states[0] = task.start_state(s0)
-    thetas, starts, episode_costs = [theta], [], []
-    history = History("rollouts", "steps", "grad_norm", "step_size")
-    eps, costs_j = np.empty((k, *theta.shape)), np.empty(k)
-    done, episodes = 0, 0
-    while done < n_total:
-        i = (done // steps) % k
-        if i == 0:
-            starts.append(done * task.dt)
-        eps[i] = _parameter_noise(rng, task, theta.shape)
-        length = min(steps, n_total - done)
-        t0 = done * task.dt
-        try:
-            traj = _rollouts(
-                task, (theta + sig * eps[i])[None], states[done], t0, length, rng, False
+
+    fields = ("rollouts", "steps", "grad_norm", "step_size")
+
+    def __init__(
+        self,
+        estimator: LikelihoodRatio,
+        *,
+        step_size: float,
+        exploration: float,
+        n_rollouts: int = 8,
+        episode_steps: int = 50,
+        s0: ArrayLike | None = None,
+    ) -> None:
+        if not isinstance(estimator, LikelihoodRatio):
+            raise TypeError(f"estimator must be a LikelihoodRatio, got {type(estimator).__name__}")
+        self.estimator = estimator
+        self.step_size = nonnegative(step_size, "step_size")
+        self.exploration = positive(exploration, "exploration")
+        self.n_rollouts = count(n_rollouts, "n_rollouts", minimum=2)
+        self.episode_steps = count(episode_steps, "episode_steps")
+        self.s0 = None if s0 is None else np.array(s0, dtype=float)
+        self.steps_done = 0
+
+    def __repr__(self) -> str:
+        return (
+            f"OnlineReinforce({self.estimator!r}, step_size={self.step_size}, "
+            f"exploration={self.exploration}, n_rollouts={self.n_rollouts}, "
+            f"episode_steps={self.episode_steps})"
+        )
+
+    def begin(self, task: TrackingTask, theta0: ArrayLike, n_steps: int, rng) -> None:
+        """Check the fit and set up a trajectory of ``n_steps`` steps.
+
+        Parameters
+        ----------
+        task : TrackingTask
+            Without a control cost.
+        theta0 : array_like, shape (d, m)
+            The start.
+        n_steps : int
+            N, the trajectory's length.
+        rng : numpy.random.Generator
+            The source of ε and ξ.
+        """
+        theta, _, k = _check(
+            self.estimator, task, theta0, self.exploration, self.n_rollouts, "theta0"
+        )
+        if n_steps < k * self.episode_steps:
+            raise ValueError(
+                f"n_steps: one update of OnlineReinforce needs n_rollouts * episode_steps = "
+                f"{k * self.episode_steps} steps, got n_steps = {n_steps}"
             )
-        except FloatingPointError as exc:
-            raise FloatingPointError(
-                f"the trajectory diverged in steps {done}..{done + length} ({exc}); "
-                "lower step_size or sigma"
-            ) from None
-        states[done + 1 : done + length + 1], controls[done : done + length] = (
-            traj.states[0, 1:], traj.controls[0],
-        )  # fmt: skip
-        costs_j[i] = _episode_costs(task, traj.states, traj.controls, t0)[0]
-        done += length
-        episodes += 1
-        if i == k - 1 and length == steps:
-            episode_costs.append(costs_j.copy())
-            grad = estimator(costs_j, parameter_noise_score(eps, sig)).gradient
-            theta = theta - step_size * grad.reshape(theta.shape)
-            thetas.append(theta)
-            history.append(
-                rollouts=episodes, steps=done, grad_norm=float(np.linalg.norm(grad)),
-                step_size=step_size,
-            )  # fmt: skip
-    records = history.arrays()
-    records["episode_costs"] = np.array(episode_costs).reshape(-1, k)
-    records["start_time"] = np.array(starts[: len(episode_costs)])
-    return LearningResult(
-        thetas=np.array(thetas),
-        costs=task.step_costs(states, controls),
-        history=records,
-        tracking=task.step_costs(states, controls, tracking=True),
-        states=states,
-        controls=controls,
-    )
+        n, m = task.system.n_states, task.system.n_controls
+        self.task, self.rng, self.n_total = task, rng, n_steps
+        self.theta_shape = theta.shape
+        self.states, self.controls = np.empty((n_steps + 1, n)), np.empty((n_steps, m))
+        self.states[0] = task.start_state(self.s0)
+        self.thetas, self.starts, self.episode_costs = [theta], [], []
+        self.eps, self.costs_j = np.empty((k, *theta.shape)), np.empty(k)
+        self.steps_done, self.episodes = 0, 0
+
+    def run(self, report) -> None:
+        """Run the trajectory episode by episode, updating after every K.
+
+        Parameters
+        ----------
+        report : callable
+            ``report(record) -> bool`` after every update; True stops.
+        """
+        task, k, sig, steps = self.task, self.n_rollouts, self.exploration, self.episode_steps
+        while self.steps_done < self.n_total:
+            done, theta = self.steps_done, self.thetas[-1]
+            i = (done // steps) % k
+            if i == 0:
+                self.starts.append(done * task.dt)
+            self.eps[i] = _parameter_noise(self.rng, task, theta.shape)
+            length = min(steps, self.n_total - done)
+            t0 = done * task.dt
+            try:
+                traj = _rollouts(
+                    task,
+                    (theta + sig * self.eps[i])[None],
+                    self.states[done],
+                    t0,
+                    length,
+                    self.rng,
+                    False,
+                )
+            except FloatingPointError as exc:
+                raise FloatingPointError(
+                    f"the trajectory diverged in steps {done}..{done + length} ({exc}); "
+                    "lower step_size or exploration"
+                ) from None
+            self.states[done + 1 : done + length + 1] = traj.states[0, 1:]
+            self.controls[done : done + length] = traj.controls[0]
+            self.costs_j[i] = _episode_costs(task, traj.states, traj.controls, t0)[0]
+            self.steps_done = done + length
+            self.episodes += 1
+            if i == k - 1 and length == steps:
+                self.episode_costs.append(self.costs_j.copy())
+                score = parameter_noise_score(self.eps, sig)
+                grad = self.estimator(self.costs_j, score).gradient
+                self.thetas.append(theta - self.step_size * grad.reshape(theta.shape))
+                record = {
+                    "rollouts": self.episodes,
+                    "steps": self.steps_done,
+                    "grad_norm": float(np.linalg.norm(grad)),
+                    "step_size": self.step_size,
+                }
+                if report(record):
+                    return
+
+    def outcome(self) -> dict:
+        """The trajectory so far as :class:`fepg.train.LearningResult` fields.
+
+        Returns
+        -------
+        dict
+        """
+        n = self.steps_done
+        states, controls = self.states[: n + 1], self.controls[:n]
+        extra = {
+            "episode_costs": np.array(self.episode_costs).reshape(-1, self.n_rollouts),
+            "start_time": np.array(self.starts[: len(self.episode_costs)], dtype=float),
+        }
+        costs = self.task.step_costs(states, controls) if n else np.empty(0)
+        tracking = self.task.step_costs(states, controls, tracking=True) if n else np.empty(0)
+        return {
+            "thetas": np.array(self.thetas),
+            "costs": costs,
+            "tracking": tracking,
+            "states": states,
+            "controls": controls,
+            "history": extra,
+        }

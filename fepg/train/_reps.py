@@ -152,7 +152,7 @@ class EpisodicREPS(GaussianSearch):
     ----------
     theta0 : array_like, shape (P,)
         μ₀, the start.
-    std0 : float or array_like, shape (P,)
+    exploration : float or array_like, shape (P,)
         Σ₀ = diag(std0²), every entry > 0.
     n_rollouts : int
         K >= 2 samples (rollouts) per update; default 20.
@@ -166,10 +166,12 @@ class EpisodicREPS(GaussianSearch):
         Seed of the method's own Generator.
     """
 
+    weights = staticmethod(reps_weights)
+
     def __init__(
         self,
         theta0: ArrayLike,
-        std0: ArrayLike,
+        exploration: ArrayLike,
         *,
         n_rollouts: int = 20,
         epsilon: float = 0.5,
@@ -177,7 +179,7 @@ class EpisodicREPS(GaussianSearch):
         covariance: Literal["diagonal", "full"] = "diagonal",
         seed: SeedLike = None,
     ) -> None:
-        super().__init__(theta0, std0, n_rollouts, covariance, seed)
+        super().__init__(theta0, exploration, n_rollouts, covariance, seed)
         self.epsilon = positive(epsilon, "epsilon")
         self.min_std = min_std_bound(min_std, self.n_params)
 

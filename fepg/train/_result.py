@@ -100,6 +100,10 @@ class DivergedError(FloatingPointError):
         self.result = result
 
 
+class Halt(Exception):  # noqa: N818 (a request, not an error)
+    """Raised inside a learner when the loop asks it to stop (a callback returned True)."""
+
+
 class History:
     """Per-update records of a loop, appended as it runs and frozen into arrays at the end."""
 

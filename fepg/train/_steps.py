@@ -62,7 +62,7 @@ class FixedStep:
         cost_at_theta: float,
         evaluate: Callable[[NDArray[np.float64]], float],
     ) -> tuple[NDArray[np.float64], dict[str, float], float, None]:
-        """One step (see :class:`fepg.train.StepRule`).
+        """One step (the step-rule protocol of this module).
 
         Parameters
         ----------
@@ -171,7 +171,7 @@ class LineSearch:
         cost_at_theta: float,
         evaluate: Callable[[NDArray[np.float64]], float],
     ) -> tuple[NDArray[np.float64], dict[str, float], float, float]:
-        """One search along −∇/‖∇‖ (see :class:`fepg.train.StepRule`).
+        """One search along −∇/‖∇‖ (the step-rule protocol of this module).
 
         Parameters
         ----------

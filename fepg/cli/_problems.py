@@ -1,0 +1,283 @@
+"""What ``fepg run`` runs for each task and method: the method or learner, the task, θ₀,
+the budget in its loop's unit, and how the result becomes the summary, curve and figure."""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+import numpy as np
+
+from ._tasks import Recipe
+
+__all__ = ["Outcome", "Problem", "problem"]
+
+
+@dataclass
+class Outcome:
+    """What a run gives the writers.
+
+    Attributes
+    ----------
+    history : dict of str to ndarray, each (U,)
+        Per-update records (no wall times).
+    theta0, theta : ndarray
+        The start and the learned parameters.
+    metric_name : str
+        What the metric measures.
+    initial_metric, final_metric : float
+        The metric at θ₀ and at θ.
+    curve : tuple
+        ``(x (M,), y (M,), x label, y label, log y)`` of the learning curve
+        (:func:`fepg.plot.plot_metric_curve`).
+    trajectories : callable
+        ``trajectories() -> Figure``: θ₀ against θ, in a new figure (a :mod:`fepg.plot`
+        function with its data).
+    used : int
+        The experience spent, in the recipe's unit.
+    """
+
+    history: dict
+    theta0: np.ndarray
+    theta: np.ndarray
+    metric_name: str
+    initial_metric: float
+    final_metric: float
+    curve: tuple
+    trajectories: Callable[[], Any]
+    used: int
+
+
+@dataclass
+class Problem:
+    """One run of ``fepg run``, ready for its loop.
+
+    Attributes
+    ----------
+    loop : {"optimize", "run_online"}
+        The episodic or the streaming loop of :mod:`fepg.train`.
+    runner : object
+        The method (``optimize``) or learner (``run_online``).
+    task : object
+        The task.
+    theta0 : ndarray
+        The start.
+    budget : int
+        In the loop's unit: rollouts for ``optimize``, steps for ``run_online``.
+    per : int
+        The recipe's unit per loop unit (an arm episode is 500 steps).
+    seed : int
+        The loop's seed.
+    outcome : callable
+        ``outcome(result) -> Outcome``.
+    checkpoint_every : int
+        Steps between checkpoints of ``run_online``.
+    """
+
+    loop: str
+    runner: Any
+    task: Any
+    theta0: np.ndarray
+    budget: int
+    per: int
+    seed: int
+    outcome: Callable[[Any], Outcome]
+    checkpoint_every: int = 500
+
+
+def _history(result: Any) -> dict:
+    return {k: v for k, v in result.history.items() if k != "seconds"}
+
+
+def _used(history: dict, per: int = 1) -> int:
+    return int(history["rollouts"][-1]) * per if len(history["rollouts"]) else 0
+
+
+def _primitive_outcome(task: Any, theta0: np.ndarray, result: Any) -> Outcome:
+    from fepg.plot import plot_primitive_rollouts
+
+    history = _history(result)
+    metrics = np.array([task.noiseless_metric(th) for th in result.thetas])
+    x = np.concatenate([[0.0], history["rollouts"]])
+    name = "|y(t*) - p*|" if task.name.startswith("via") else "RMS error, last period"
+    return Outcome(
+        history, np.asarray(theta0), result.theta, name, float(metrics[0]), float(metrics[-1]),
+        (x, metrics, "rollouts (every one counted)", f"noiseless {name}", True),
+        partial(plot_primitive_rollouts, task, np.asarray(theta0), result.theta),
+        _used(history),
+    )  # fmt: skip
+
+
+def _primitive(task_name: str, slug: str, recipe: Recipe, budget: int, seed: int) -> Problem:
+    """The free-energy paper's set-up: the free energy (or the likelihood ratio) with the
+    line search on the task's own exploration."""
+    from fepg.gradients import FreeEnergy, LikelihoodRatio
+    from fepg.tasks import rhythmic_task, via_point_task
+    from fepg.train import GradientDescent
+
+    task = via_point_task() if task_name == "via-point" else rhythmic_task()
+    theta0 = np.zeros(task.n_params)
+    make = FreeEnergy if slug == "free-energy" else LikelihoodRatio
+    method = GradientDescent(make(**recipe.settings), theta0, n_rollouts=task.n_rollouts)
+    return Problem("optimize", method, task, theta0, budget, 1, seed,
+                   partial(_primitive_outcome, task, theta0))  # fmt: skip
+
+
+def _family(task_name: str, recipe: Recipe, budget: int, seed: int) -> Problem:
+    """A harness method with its tuned (CHOSEN) setting."""
+    from fepg.harness import DECAY, EPISODE, METHODS, K, make_task
+    from fepg.harness import theta0 as start
+    from fepg.plot import plot_tracking_laps
+    from fepg.train import FixedStep, GradientDescent, LineSearch
+
+    spec, setting = METHODS[recipe.harness], recipe.settings
+    name = task_name
+    task = make_task(name, setting.get("exploration") if spec.kind == "gradient" else None)
+    theta0 = start(task)
+    if spec.kind == "gradient":
+        step = (LineSearch(setting["step_size"]) if spec.regime == "b"
+                else FixedStep(setting["step_size"], decay=DECAY))  # fmt: skip
+        method = GradientDescent(spec.make, theta0, n_rollouts=K, step=step)
+    else:
+        method = spec.make(theta0, setting, seed)
+    per = EPISODE if name == "arm" else 1
+    if name != "arm":
+        return Problem("optimize", method, task, theta0, budget, 1, seed,
+                       partial(_primitive_outcome, task, theta0))  # fmt: skip
+
+    def outcome(result: Any) -> Outcome:
+        history = _history(result)
+        metrics = np.array([task.noiseless_metric(th) for th in result.thetas])
+        base = task.task
+        x = np.concatenate([[0.0], history["rollouts"]]) * per
+        return Outcome(
+            history, np.asarray(theta0), result.theta, "mean tracking cost per step",
+            float(metrics[0]), float(metrics[-1]),
+            (x, metrics, f"steps (episodes of {per})", "noiseless tracking cost per step", True),
+            partial(plot_tracking_laps, base, base.theta0, task.theta(result.theta),
+                    n_steps=base.lap_steps, seed=seed),
+            _used(history, per),
+        )  # fmt: skip
+
+    return Problem("optimize", method, task, theta0, budget // per, per, seed, outcome)
+
+
+def _lq(recipe: Recipe, budget: int, seed: int) -> Problem:
+    from fepg.gradients import FreeEnergy, LikelihoodRatio
+    from fepg.plot import plot_lq_rollouts
+    from fepg.tasks import linear_quadratic_task
+    from fepg.train import FixedStep, GradientDescent
+
+    lq, s = linear_quadratic_task(), recipe.settings
+    estimator = (LikelihoodRatio() if s["estimator"] == "likelihood ratio"
+                 else FreeEnergy(rho=s["rho"]))  # fmt: skip
+    theta0 = np.array([-0.5])
+    step = FixedStep(s["step_size"], decay=s["decay"])
+    method = GradientDescent(estimator, theta0, n_rollouts=s["n_rollouts"], step=step)
+
+    def outcome(result: Any) -> Outcome:
+        history = _history(result)
+        history["gain"] = result.thetas[1:, 0]
+        k_star = lq.optimal_gain()
+        error = np.abs(result.thetas[:, 0] - k_star) / abs(k_star)
+        x = np.concatenate([[0.0], history["rollouts"]])
+        return Outcome(
+            history, theta0, result.theta, "|k - k*| / |k*|", float(error[0]), float(error[-1]),
+            (x, error, "rollouts", "|k − k*| / |k*|", True),
+            partial(plot_lq_rollouts, lq, result.thetas[0], result.thetas[-1], n_rollouts=200,
+                    seed=seed),
+            _used(history),
+        )  # fmt: skip
+
+    return Problem("optimize", method, lq, theta0, budget, 1, seed, outcome)
+
+
+def _online(task_name: str, slug: str, recipe: Recipe, n_steps: int, seed: int) -> Problem:
+    from fepg.plot import plot_tracking_laps
+    from fepg.tasks import arm_tracking, car_tracking
+    from fepg.train import RecedingHorizon
+
+    task = arm_tracking("pd") if task_name == "arm" else car_tracking()
+    estimator = task.signed_derivative() if slug == "pgsd" else task.model_gradient()
+    learner = RecedingHorizon(estimator, step_size=recipe.settings["step_size"])
+
+    def outcome(result: Any) -> Outcome:
+        history = _history(result)
+        history["cost"] = result.costs[history["step"].astype(int)]
+        history["tracking"] = result.tracking[history["step"].astype(int)]
+        lap = min(task.lap_steps, n_steps)
+        before = task.rollout(task.theta0, n_steps, seed=seed)
+        pd = task.step_costs(before.states, before.controls, tracking=True)
+        edges = np.linspace(0, n_steps, max(1, n_steps // 100) + 1).astype(int)
+        y = np.array([result.tracking[a:b].mean() for a, b in itertools.pairwise(edges)])
+        return Outcome(
+            history, task.theta0, result.theta,
+            "mean tracking cost eᵀQe per step, last lap (PD: same noise)",
+            float(pd[-lap:].mean()), float(result.tracking[-lap:].mean()),
+            (edges[1:].astype(float), y, "steps (one trajectory)",
+             "tracking cost eᵀQe, mean per 100 steps", True),
+            partial(plot_tracking_laps, task, task.theta0, result.theta, n_steps=lap, seed=seed),
+            n_steps,
+        )  # fmt: skip
+
+    return Problem("run_online", learner, task, task.theta0, n_steps, 1, seed, outcome)
+
+
+def _jump(recipe: Recipe, n_trials: int, seed: int) -> Problem:
+    from fepg.plot import plot_jump_shifts
+    from fepg.tasks import jump_task
+    from fepg.train import JumpSignRule
+
+    # the training states of n trials are the first n of any larger budget's (one stream)
+    task = jump_task(n_train=n_trials, n_test=2000, seed=seed)
+    learner = JumpSignRule(step_size=recipe.settings["step_size"])
+
+    def outcome(result: Any) -> Outcome:
+        history = _history(result)
+        history["failure"] = result.costs
+        history["control"] = result.controls
+        marks = np.arange(0, n_trials + 1, max(1, n_trials // 20))
+        rates = np.array([task.success_rate(result.thetas[i], seed=2) for i in marks])
+        return Outcome(
+            history, task.theta0, result.theta, "failure rate on 2000 unseen states",
+            1 - float(rates[0]), 1 - float(rates[-1]),
+            (marks.astype(float), 1 - rates, "training trials", "failure rate on unseen states",
+             False),
+            partial(plot_jump_shifts, task, task.theta0, result.theta, n_states=200),
+            n_trials,
+        )  # fmt: skip
+
+    return Problem("run_online", learner, task, task.theta0, n_trials, 1, seed + 100, outcome,
+                   checkpoint_every=100)  # fmt: skip
+
+
+def problem(task_name: str, slug: str, recipe: Recipe, budget: int, seed: int) -> Problem:
+    """The run of ``fepg run TASK --method SLUG`` with a budget in the recipe's unit.
+
+    Parameters
+    ----------
+    task_name, slug : str
+        The task and the method.
+    recipe : Recipe
+        Their recipe.
+    budget : int
+        In the recipe's unit.
+    seed : int
+        ``--seed``.
+
+    Returns
+    -------
+    Problem
+    """
+    if recipe.loop == "train":
+        return _primitive(task_name, slug, recipe, budget, seed)
+    if recipe.loop == "optimize":
+        if task_name == "lq":
+            return _lq(recipe, budget, seed)
+        return _family(task_name, recipe, budget, seed)
+    if recipe.loop == "online":
+        return _online(task_name, slug, recipe, budget, seed)
+    return _jump(recipe, budget, seed)
