@@ -40,7 +40,7 @@ extensions = [
     "myst_nb",
 ]
 
-# the public packages and modules of the API reference, in the order of DESIGN.md's layers
+# the public packages and modules of the API reference, in the order of the layers
 API_MODULES = {
     "fepg.sde": "Controlled jump diffusions: models, noise, schemes, simulate, Paths.",
     "fepg.sde.checks": "Argument checks shared by every package (actionable messages).",

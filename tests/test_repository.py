@@ -134,3 +134,34 @@ def test_every_module_declares_all():
         names = {t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets
                  if isinstance(t, ast.Name)}  # fmt: skip
         assert "__all__" in names, f"{rel} has no __all__"
+
+
+CITATION = re.compile(r"DESIGN\.md|[Ii]ssue[ -]?[0-9]+")
+"""A citation of the design file (which users do not have) or of an issue number."""
+
+
+def shipped_text_files() -> list[Path]:
+    """Every text file of fepg/, notebooks/, docs/ (but docs/_build), README.md, CONTRIBUTING.md."""
+    skip = {"__pycache__", ".ipynb_checkpoints"}
+    paths = [ROOT / "README.md", ROOT / "CONTRIBUTING.md"]
+    for top in ("fepg", "notebooks", "docs"):
+        for path in sorted((ROOT / top).rglob("*")):
+            rel = path.relative_to(ROOT).parts
+            if path.is_file() and not skip & set(rel) and rel[:2] != ("docs", "_build"):
+                paths.append(path)
+    return paths
+
+
+def test_shipped_files_cite_neither_the_design_file_nor_issue_numbers():
+    paths = shipped_text_files()
+    assert any(p.suffix == ".ipynb" for p in paths) and any(p.suffix == ".py" for p in paths)
+    hits = []
+    for path in paths:
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:  # a binary file cites nothing
+            continue
+        for number, line in enumerate(text.splitlines(), 1):
+            if CITATION.search(line):
+                hits.append(f"{path.relative_to(ROOT)}:{number}: {line.strip()[:80]}")
+    assert not hits, "say what is meant (paper and equation, or a docs page):\n" + "\n".join(hits)

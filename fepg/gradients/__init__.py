@@ -3,23 +3,24 @@
 Nothing here rolls anything out or moves θ (that is :mod:`fepg.train`); this layer
 imports nothing of fepg but :mod:`fepg.sde`.
 
-- Scores (DESIGN.md §3): :func:`girsanov_score` / :func:`score_accumulator`, the
-  Radon–Nikodym score of a path, from the model's declared linear structure
-  (``theta_jacobian``), a user Jacobian, :func:`linear_policy_jacobian` or
+- Scores (the free-energy paper's Lemma 1): :func:`girsanov_score` /
+  :func:`score_accumulator`, the Radon–Nikodym score of a path, from the model's declared
+  linear structure (``theta_jacobian``), a user Jacobian, :func:`linear_policy_jacobian` or
   :func:`casadi_theta_jacobian`; :func:`parameter_noise_score` (ε/σ) for parameter noise.
 - Likelihood-ratio family: :class:`LikelihoodRatio` (REINFORCE with either score and
-  the baselines of :data:`BASELINES`) and :class:`FreeEnergy` (DESIGN.md §4: the
-  risk-sensitive gradient with log-sum-exp weights, score centring, ESS).
-- The rest of the policy-search family (DESIGN.md §7): :class:`CentralDifferences`
+  the baselines of :data:`BASELINES`) and :class:`FreeEnergy` (the free-energy paper's
+  Lemma 2 and Theorem 1: the risk-sensitive gradient with log-sum-exp weights, score
+  centring, ESS).
+- The rest of the policy-search family: :class:`CentralDifferences`
   (with :func:`central_difference_points` and :func:`central_difference_seeds` for common
   random numbers), :class:`GPOMDP` (costs to come, per-step baselines),
   :class:`NaturalGradient` (damped F̂⁻¹ĝ, :func:`fisher_information`),
   :class:`EpisodicNAC` (eNAC regression) and :class:`PGPE` (parameter-space exploration,
   :func:`pgpe_parameters`).
-- Signed derivative (DESIGN.md §6): :class:`SignedDerivative` (PGSD), :class:`ModelGradient`
-  (the true gradient from exact Jacobians), the pure :func:`control_gradients` /
-  :func:`policy_gradient`, the quadratic :func:`step_costs`; and the validation of a
-  sign matrix against exact Jacobians, :func:`validate_sign_matrix`.
+- Signed derivative (Kolter & Ng 2009): :class:`SignedDerivative` (PGSD),
+  :class:`ModelGradient` (the true gradient from exact Jacobians), the pure
+  :func:`control_gradients` / :func:`policy_gradient`, the quadratic :func:`step_costs`; and
+  the validation of a sign matrix against exact Jacobians, :func:`validate_sign_matrix`.
 """
 
 from ._enac import EpisodicNAC

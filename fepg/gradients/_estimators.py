@@ -3,7 +3,7 @@
 An estimator turns a batch of K rollouts — costs L (K,), scores s (K, P) and, when
 the cost depends on θ directly, ∇_θL (K, P) — into a :class:`GradientEstimate`.
 Estimators are small frozen objects (their settings) with one ``__call__``, so a
-training loop takes any of them, the comparators of later issues included.
+training loop takes any of them, the rest of the policy-search family included.
 """
 
 from __future__ import annotations
@@ -103,7 +103,7 @@ class LikelihoodRatio:
     """∇E[L] = E[∇_θL] + E[(L − b) s]: REINFORCE with any score.
 
     With the Girsanov score of a path (:func:`girsanov_score`) this is the
-    likelihood-ratio gradient of DESIGN.md §3; with the score ``ε/σ`` of Gaussian
+    likelihood-ratio gradient of the free-energy paper's Lemma 1; with the score ``ε/σ`` of Gaussian
     parameter noise θ + σε (:func:`parameter_noise_score`) it is parameter-space
     REINFORCE (the PGSD paper's comparator).
 

@@ -2,7 +2,7 @@
 
 For dx = F(x, u(θ), t) dt + C dw (+ jumps whose rates and sizes do not depend on θ),
 
-    s(θ) = Σ_k (J_θF_k)ᵀ (C_k C_kᵀ)⁺ C_k Δw_k = Σ_k (C_k⁺ J_θF_k)ᵀ Δw_k      (DESIGN.md §3)
+    s(θ) = Σ_k (J_θF_k)ᵀ (C_k C_kᵀ)⁺ C_k Δw_k = Σ_k (C_k⁺ J_θF_k)ᵀ Δw_k
 
 (using (C Cᵀ)⁺ C = (C⁺)ᵀ). Under Euler–Maruyama this is exactly the score of the
 discrete transition density, so estimators built on it are unbiased for the

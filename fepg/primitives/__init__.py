@@ -1,4 +1,4 @@
-"""Dynamic movement primitives as controlled SDEs, linear in their parameters (DESIGN.md §5).
+"""Dynamic movement primitives as controlled SDEs, linear in their parameters.
 
 A primitive *is* a :class:`fepg.sde.JumpDiffusion`: ``simulate(primitive, primitive.reset(), t, K)``
 rolls it out step by step, and ``F``, ``G`` and ``noise_matrix`` expose the linear structure

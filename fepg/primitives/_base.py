@@ -4,7 +4,7 @@ For D degrees of freedom sharing one canonical system with c states, the state i
 
     s = (canonical (c), z_1 .. z_D, y_1 .. y_D),   n = c + 2 D,
 
-and every primitive is the controlled SDE, linear in θ (DESIGN.md §5),
+and every primitive is the controlled SDE, linear in θ,
 
     ds = F(s) dt + G(s) (θ dt + L dW),     τ ż_d = α_z (β_z (g_d − y_d) − z_d) + f_d,
                                             τ ẏ_d = z_d,
@@ -521,7 +521,7 @@ class MovementPrimitive(JumpDiffusion):
         if not self.linear_given_phase:
             return (
                 f"{self.name} redefines its drift or diffusion (not the linear transformation "
-                "system of DESIGN.md §5 given the phase)"
+                "system ds = F(s) dt + G(s) (θ dt + L dW) given the phase)"
             )
         if method != "euler":
             return f"method={method!r}: the filter is the Euler recursion"

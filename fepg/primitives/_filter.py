@@ -1,7 +1,7 @@
 """The transformation system as a linear filter: whole batches of Euler rollouts at once.
 
 Given the phase (deterministic, independent of θ and of the transformation system),
-the explicit Euler step of one DOF's transformation system (DESIGN.md §5),
+the explicit Euler step of one DOF's transformation system,
 
     z_{k+1} = z_k + h_k (α_z β_z (g − y_k) − α_z z_k + f_k) + n_k,     h_k = Δt_k / τ,
     y_{k+1} = y_k + h_k z_k,

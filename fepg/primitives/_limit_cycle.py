@@ -1,4 +1,4 @@
-"""Limit-cycle attractor (rhythmic movement primitive), DESIGN.md §5 / paper eqs. 27–28."""
+"""Limit-cycle attractor (rhythmic movement primitive), free-energy paper eqs. 27–28."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Point attractor (discrete movement primitive), DESIGN.md §5 / free-energy paper eq. 26."""
+"""Point attractor (discrete movement primitive), free-energy paper eq. 26."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Controlled jump diffusions, their noise, and batched integrators.
 
 ``dx = F(t, x, u) dt + C(t, x) dw + h(t, x, marks) dP`` for K paths at once,
-keeping every Brownian increment and Poisson event (DESIGN.md §1). This layer
+keeping every Brownian increment and Poisson event. This layer
 imports no other part of fepg; its :mod:`fepg.sde.checks` holds the argument checks
 every layer shares, :mod:`fepg.sde.files` the atomic, tagged ``.npz`` files every writer
 uses, :mod:`fepg.sde.executors` the running of chunks of work on any

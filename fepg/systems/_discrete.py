@@ -1,6 +1,6 @@
 """The discrete-time system contract shared by the arm and the car.
 
-A system is ``s_{k+1} = T(s_k, u_k, ξ_k; ρ(t_k))`` (DESIGN.md §6) with state
+A system is ``s_{k+1} = T(s_k, u_k, ξ_k; ρ(t_k))`` with state
 ``s`` (n), control ``u`` (p), standard normal noise ``ξ`` (m, drawn in numpy and
 passed in, so common random numbers work) and known time-varying data ``ρ(t)``
 (the car's reference; empty for the arm). It is also the time discretisation

@@ -1,4 +1,4 @@
-"""Multi-step Jacobians ∂s_{t'}/∂u_t from one-step Jacobians (DESIGN.md §6).
+"""Multi-step Jacobians ∂s_{t'}/∂u_t from one-step Jacobians.
 
 For ``s_{k+1} = T(s_k, u_k)`` with ``A_k = ∂s_{k+1}/∂s_k`` and
 ``B_k = ∂s_{k+1}/∂u_k``, the chain rule gives, for t < t' <= t + H::

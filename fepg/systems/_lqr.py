@@ -1,4 +1,4 @@
-"""Time-varying LQR about a reference: the model-based baseline of PGSD (DESIGN.md §6).
+"""Time-varying LQR about a reference: the model-based baseline of the PGSD paper.
 
 Linearising ``s_{k+1} = T(s_k, u_k)`` about a reference ``(s*_k, u*_k)``
 (``A_k = ∂T/∂s``, ``B_k = ∂T/∂u`` from CasADi) gives the deviation dynamics

@@ -1,4 +1,4 @@
-"""Euler–Maruyama: x' = x + F dt + C dW + sum of jumps evaluated at x (DESIGN.md §1)."""
+"""Euler–Maruyama: x' = x + F dt + C dW + sum of jumps evaluated at x."""
 
 from __future__ import annotations
 
