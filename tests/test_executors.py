@@ -298,22 +298,26 @@ def test_training_gives_the_same_bits_serially_on_a_pool_and_on_dask(pool, clien
     linear_drift = stepwise.primitive.drift
     stepwise.primitive.drift = lambda t, x: linear_drift(t, x)  # same dynamics, no filter
     assert filtered.primitive.why_not_filter() == "" and stepwise.primitive.why_not_filter()
-    for task, n_updates in ((filtered, 6), (stepwise, 2)):
-        theta0 = np.zeros(task.primitive.n_params)
-        kw = {"n_updates": n_updates, "step": FixedStep(15.0), "seed": 3}
-        serial = train(FreeEnergy(), task, theta0, **kw)
-        assert np.linalg.norm(serial.thetas[-1]) > 0  # it learned something
-        for name, executor in executors(pool, client).items():
-            got = within(lambda ex=executor, task=task, theta0=theta0, kw=kw: train(
-                FreeEnergy(), task, theta0, executor=ex, **kw))  # fmt: skip
-            assert np.array_equal(got.thetas, serial.thetas), (task.n_rollouts, name)
-            assert np.array_equal(got.costs, serial.costs, equal_nan=True), name
-            for field in ("rollouts", "objective", "grad_norm", "ess"):
-                assert np.array_equal(got.history[field], serial.history[field]), field
-    with pytest.raises(TypeError, match=r"WithoutExecutor\.rollouts takes no executor"):
-        train(FreeEnergy(), WithoutExecutor(filtered), np.zeros(10), n_updates=1, executor=pool)
+    theta0 = np.zeros(stepwise.primitive.n_params)
+    # a fixed step evaluates no noiseless cost: 2 updates are 2 K rollouts
+    kw = {"max_rollouts": 2 * stepwise.n_rollouts, "step": FixedStep(15.0), "seed": 3}
+    serial = train(FreeEnergy(), stepwise, theta0, **kw)
+    assert serial.n_updates == 2 and np.linalg.norm(serial.thetas[-1]) > 0  # it learned
+    for name, executor in executors(pool, client).items():
+        got = within(lambda ex=executor: train(FreeEnergy(), stepwise, theta0, executor=ex, **kw))
+        assert np.array_equal(got.thetas, serial.thetas), name
+        assert np.array_equal(got.costs, serial.costs, equal_nan=True), name
+        for field in ("rollouts", "objective", "grad_norm", "ess"):
+            assert np.array_equal(got.history[field], serial.history[field]), field
+    # the filter's one vectorised pass gains nothing from an executor: refused, not ignored
+    with pytest.raises(ValueError, match=r"executor: the via point task's 10 rollouts are one"):
+        train(FreeEnergy(), filtered, np.zeros(10), max_rollouts=10, seed=3, executor=pool)
+    with pytest.raises(
+        ValueError, match=r"executor: .*rollouts\(\), noiseless_cost\(\), which take no"
+    ):
+        train(FreeEnergy(), WithoutExecutor(filtered), np.zeros(10), max_rollouts=10, executor=pool)
     with pytest.raises(TypeError, match=r"executor must be a concurrent\.futures\.Executor"):
-        train(FreeEnergy(), filtered, np.zeros(10), n_updates=1, executor=4)
+        train(FreeEnergy(), filtered, np.zeros(10), max_rollouts=10, executor=4)
 
 
 @pytest.fixture(scope="module")
@@ -331,9 +335,9 @@ def family():
 
 def test_a_small_harness_sweep_gives_the_same_bits_serially_on_a_pool_and_on_dask(client, family):
     jobs = [
-        ("free energy", "via point", 0, {"exploration": 5.0, "step": 15.0}, 30),
-        ("PI^BB", "via point", 1, {"std0": 300.0, "covariance_update": "decay"}, 30),
-        ("REPS", "rhythmic", 2, {"std0": 30.0, "epsilon": 0.5}, 20),
+        ("free-energy-fixed", "via-point", 0, {"exploration": 5.0, "step_size": 15.0}, 30),
+        ("pibb", "via-point", 1, {"exploration": 300.0, "covariance_update": "decay"}, 30),
+        ("reps", "rhythmic", 2, {"exploration": 30.0, "epsilon": 0.5}, 20),
     ]
     serial = family.run_jobs(jobs)
     # a pool forked after the script was imported has it (as with --jobs); Dask's workers

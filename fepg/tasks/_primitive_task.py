@@ -253,13 +253,8 @@ class PrimitiveTask:
         theta = self.check_theta(theta)
         k = self.n_rollouts if n_rollouts is None else count(n_rollouts, "n_rollouts")
         executor = check_executor(executor)
-        if executor is not None and not self.primitive.why_not_filter():
-            raise ValueError(
-                f"executor: the {self.name} task's {k} rollouts are one vectorised pass of the "
-                "linear filter here, which an executor cannot speed up; pass executor=None (an "
-                "executor pays off for many runs at once, or for a primitive simulated step by "
-                "step)"
-            )
+        if executor is not None and self.why_not_executor(NoisyRollouts, k):
+            raise ValueError(f"executor: {self.why_not_executor(NoisyRollouts, k)}")
         self.primitive.set_params(theta)
         if executor is None:
             paths = self.primitive.rollout(self.t, k, seed=seed)
@@ -269,6 +264,33 @@ class PrimitiveTask:
         score = self.score(paths)
         grad = np.broadcast_to(self.control_weight * self.duration * theta, score.shape)
         return Batch(cost=cost, score=score, cost_grad=np.array(grad), paths=paths)
+
+    def why_not_executor(self, kind: type, n_rollouts: int | None = None) -> str:
+        """Why an executor would not be used to answer a request ("" when it would).
+
+        Parameters
+        ----------
+        kind : type
+            A request type (:class:`NoisyRollouts` is the one whose answer can use one).
+        n_rollouts : int, optional
+            K, for the message; the task's by default.
+
+        Returns
+        -------
+        str
+            The reason, or "" for noisy rollouts of a primitive simulated step by step.
+        """
+        k = self.n_rollouts if n_rollouts is None else n_rollouts
+        if kind is not NoisyRollouts:
+            return f"the {self.name} task answers {kind.__name__} here, without an executor"
+        if not self.primitive.why_not_filter():
+            return (
+                f"the {self.name} task's {k} rollouts are one vectorised pass of the linear "
+                "filter here, which an executor cannot speed up; pass executor=None (an "
+                "executor pays off for many runs at once, or for a primitive simulated step "
+                "by step)"
+            )
+        return ""
 
     def score(self, paths: Paths) -> NDArray[np.float64]:
         """The causal Girsanov score of rollouts of the primitive, shape (K, P).

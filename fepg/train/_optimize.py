@@ -94,8 +94,9 @@ def optimize(
     executor : concurrent.futures.Executor, optional
         Where the task runs the blocks of paths of its answers (the same numbers as
         without it), passed to every task method of ``method.asks`` that takes an
-        ``executor`` keyword; refused when none does, or when the task refuses it (e.g.
-        a primitive whose rollouts are one vectorised filter pass, which gains nothing).
+        ``executor`` keyword; refused before the first rollout when none does, or when
+        the task's ``why_not_executor(request_type)`` gives a reason for each (e.g. a
+        primitive whose rollouts are one vectorised filter pass, which gains nothing).
     monitor : bool
         Record ``task.noiseless_cost(method.mean)`` and ``task.noiseless_metric(method.mean)``
         (where the task has them) after each update (not counted).
@@ -144,6 +145,10 @@ def optimize(
     remote: tuple[type[Request], ...] = ()
     if executor is not None:
         remote = tuple(kind for kind in asks if kind.takes_executor(task))
+        why_not = getattr(task, "why_not_executor", None)
+        reasons = [why_not(kind) for kind in remote] if callable(why_not) else []
+        if remote and reasons and all(reasons):  # refused before the first rollout
+            raise ValueError(f"executor: {reasons[0]}")
         if not remote:
             raise ValueError(
                 f"executor: the {_task_name(task)} task answers "
