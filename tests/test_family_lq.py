@@ -202,7 +202,10 @@ def test_cem_with_elite_fraction_one_keeps_a_symmetric_mean(covariance):
     thetas = symmetric_samples(mu, 0.5, 5)
     tell_samples(cem, thetas, np.random.default_rng(2).standard_normal(10))
     np.testing.assert_allclose(cem.mean, thetas.mean(0), rtol=0, atol=0)
-    np.testing.assert_allclose(cem.mean, mu, rtol=0, atol=1e-15)
+    # μ ± d_i rounded (u·|θ| each) and their sum of 10 (9u·max|θ|): within 10u·max|θ| of
+    # μ (u = eps/2), about 3e-15 here, more than the former atol 1e-15
+    atol = 16 * np.finfo(float).eps * np.abs(thetas).max()
+    np.testing.assert_allclose(cem.mean, mu, rtol=0, atol=atol)
 
 
 def test_pibb_at_zero_temperature_returns_the_best_sample():
@@ -472,7 +475,11 @@ def test_power_with_equal_costs_takes_the_mean_of_the_best():
     power = PoWER(mu, 0.5, n_rollouts=8, n_best=8, seed=0)
     request = power.ask()
     power.tell(request, np.full(8, 2.5))
-    np.testing.assert_allclose(power.mean, request.thetas.mean(0), rtol=0, atol=1e-15)
+    # the mean of 8 numbers summed in two orders: each within 7u·max|θ| of the exact one
+    # (u = eps/2), so they may differ by 14u·max|θ|, about 4e-15 for |θ| near 3: more
+    # than the former atol 1e-15, met only because the sums rounded kindly here
+    atol = 16 * np.finfo(float).eps * np.abs(request.thetas).max()
+    np.testing.assert_allclose(power.mean, request.thetas.mean(0), rtol=0, atol=atol)
     np.testing.assert_array_equal(power.std, [0.5, 0.5])  # "fixed"
 
 

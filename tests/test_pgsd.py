@@ -206,12 +206,16 @@ def test_control_gradients_match_the_formula(horizon):
         want = brute_control_gradients(states, controls, targets, sens, q, r, horizon)
         # the same sums in another order: agreement to round-off (entries are O(1))
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
-    # Jacobians all equal to S reproduce PGSD exactly
+    # Jacobians all equal to S reproduce PGSD exactly, up to the round-off of summing in
+    # another order, which is that of the terms' size (a few ulps of max |entry|), not of
+    # each entry's: an entry that cancels to near 0 came within 0.11 of rtol 1e-12 alone
     tiled = np.broadcast_to(S_ARM, (12, horizon, 4, 2))
+    pgsd = control_gradients(states, controls, targets, S_ARM, q, r, horizon)
     np.testing.assert_allclose(
         control_gradients(states, controls, targets, tiled, q, r, horizon),
-        control_gradients(states, controls, targets, S_ARM, q, r, horizon),
+        pgsd,
         rtol=1e-12,
+        atol=1e-12 * np.abs(pgsd).max(),
     )
 
 

@@ -139,15 +139,19 @@ def test_kernel_placement_matches_documentation():
     ``overlap``; von Mises centres 2πi/B with the same crossing rule (reference formulas)."""
     pa = PointAttractor(7, tau=1.3, overlap=0.4)
     c, h = gaussian_centres_widths(7, pa.alpha, 0.4)
-    np.testing.assert_allclose(pa.centres, c, rtol=1e-14)
-    np.testing.assert_allclose(pa.widths, h, rtol=1e-14)
-    np.testing.assert_allclose(pa.centres, pa.phase(np.linspace(0, 1.3, 7)), rtol=1e-14)
+    # the same formulas by other code paths (numpy's vectorised exp, whose last bits
+    # depend on the machine's instructions, against the scalar one); the widths divide by
+    # squared gaps c_i − c_{i+1} ≈ c_i / 2, which multiply those bits' errors: 16 ulps
+    # (3.6e-15) measured on one machine, so 1e-12 rather than a tolerance at round-off
+    np.testing.assert_allclose(pa.centres, c, rtol=1e-12)
+    np.testing.assert_allclose(pa.widths, h, rtol=1e-12)
+    np.testing.assert_allclose(pa.centres, pa.phase(np.linspace(0, 1.3, 7)), rtol=1e-12)
     mid = 0.5 * (c[:-1] + c[1:])
     np.testing.assert_allclose(np.exp(-0.5 * h[:-1] * (mid - c[:-1]) ** 2), 0.4, rtol=1e-12)
     lc = LimitCycle(9, overlap=0.3)
     c, h = von_mises_centres_widths(9, 0.3)
-    np.testing.assert_allclose(lc.centres, c, rtol=1e-14)
-    np.testing.assert_allclose(lc.widths, h, rtol=1e-14)
+    np.testing.assert_allclose(lc.centres, c, rtol=1e-12)
+    np.testing.assert_allclose(lc.widths, h, rtol=1e-12)
     np.testing.assert_allclose(np.exp(h * (np.cos(np.pi / 9) - 1)), 0.3, rtol=1e-12)
 
 
@@ -156,7 +160,7 @@ def test_kernel_placement_matches_documentation():
 # =============================================================================
 def test_goal_scaling_maps_trajectory_affinely():
     """scaling='goal': with u = (y − y₀)/(g − y₀) and w = z/(g − y₀) the ODE no longer
-    contains g, so u and w are the same for every goal — to round-off (1e-12 absolute;
+    contains g, so u and w are the same for every goal — to round-off (1e-10 absolute, below;
     u is O(1)). θ ≠ 0 must matter (u differs from the θ = 0 path by > 0.05)."""
     theta = random_theta(10, 300.0, seed=1)
     y0 = 0.3
@@ -173,9 +177,13 @@ def test_goal_scaling_maps_trajectory_affinely():
     u0, w0 = normalised[0]
     dev = max(max(np.abs(u - u0).max(), np.abs(w - w0).max() / 100) for u, w in normalised)
     print(f"\ngoal scaling: max deviation of the normalised paths {dev:.1e}")
+    # the three runs agree in exact arithmetic; in floating point their round-off grows
+    # along the 750 steps and depends on the machine's arithmetic (vectorised exp, fused
+    # multiply-adds): 4e-13 measured on one machine, 0.4 of the former atol 1e-12. 1e-10
+    # is far above it and still 5e8 below the effect of θ that the test tells apart
     for u, w in normalised[1:]:
-        np.testing.assert_allclose(u, u0, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(w, w0, rtol=0, atol=1e-12 * np.abs(w0).max())
+        np.testing.assert_allclose(u, u0, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(w, w0, rtol=0, atol=1e-10 * np.abs(w0).max())
     passive = PointAttractor(10, goal=1.3, start=y0).rollout(t)
     u_passive = (passive.x[0, :, 2] - y0) / (1.3 - y0)
     assert np.abs(u0 - u_passive).max() > 0.05
