@@ -203,7 +203,7 @@ class EpisodicREPS(GaussianSearch):
         -------
         dict of str to float
             ``"std"`` (root mean square of the new standard deviations), ``"eta"`` (η),
-            ``"kl"`` (KL(w ‖ uniform), at most ε up to the optimiser's tolerance) and
+            ``"kl"`` (KL(w ‖ uniform), at most ε, always) and
             ``"ess"`` (1 / Σ w_i²).
         """
         th, c = told(request, costs, self.n_rollouts, self.n_params)
