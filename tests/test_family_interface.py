@@ -178,7 +178,7 @@ def test_the_interface_runs_every_kind_of_method_on_one_task():
     task = rhythmic_task(n_rollouts=K)
     theta0 = np.zeros(task.n_params)
     methods = [
-        CEM(theta0, 30.0, n_rollouts=K, seed=0),
+        CEM(theta0, 30.0, n_rollouts=K, elite_fraction=0.5, seed=0),
         GradientDescent(FreeEnergy(), theta0, n_rollouts=K, step=FixedStep(10.0, normalize=True)),
         GradientDescent(LikelihoodRatio(), theta0, n_rollouts=K, step=LineSearch(10.0)),
     ]

@@ -409,8 +409,10 @@ def test_cma_draws_leave_the_global_numpy_state_alone():
 def test_tell_checks_its_arrays():
     # a request of 3 rows told to a method of K = 4 (the method checks its request too)
     with pytest.raises(ValueError, match="thetas"):
-        tell_samples(CEM([0.0], 1.0, n_rollouts=4, seed=0), np.zeros((3, 1)), np.zeros(3))
-    cem = CEM([0.0], 1.0, n_rollouts=4, seed=0)
+        tell_samples(
+            CEM([0.0], 1.0, n_rollouts=4, elite_fraction=0.5, seed=0), np.zeros((3, 1)), np.zeros(3)
+        )
+    cem = CEM([0.0], 1.0, n_rollouts=4, elite_fraction=0.5, seed=0)
     request = cem.ask()
     with pytest.raises(ValueError, match="costs"):
         cem.tell(request, [0.0, 1.0, np.nan, 2.0])
@@ -425,7 +427,9 @@ def test_tell_checks_its_arrays():
     with pytest.raises(RuntimeError, match=once):
         cem.tell(request, np.zeros(4))  # a second tell
     with pytest.raises(RuntimeError, match=once):
-        CEM([0.0], 1.0, n_rollouts=4, seed=0).tell(request, np.zeros(4))  # no ask
+        CEM([0.0], 1.0, n_rollouts=4, elite_fraction=0.5, seed=0).tell(
+            request, np.zeros(4)
+        )  # no ask
     with pytest.raises(TypeError, match="method"):
         optimize(object(), TASK, max_rollouts=10)
     with pytest.raises(ValueError, match="max_rollouts"):

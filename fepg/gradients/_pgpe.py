@@ -16,6 +16,7 @@ unbiased for ∇_μ J_σ and ∇_σ J_σ with the leave-one-out baseline.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -134,6 +135,12 @@ class PGPE:
         want = (k, 2) if self.symmetric else (k,)
         if c.shape != want:
             raise ValueError(f"cost must have shape {want}, got shape {c.shape}")
+        # finite costs whose products would overflow: the estimate is linear in the costs,
+        # so it is computed on costs scaled by a power of two and scaled back (exactly)
+        big = float(np.abs(c).max()) if c.size else 0.0
+        shift = math.frexp(big)[1] - 400 if big > 2.0**400 else 0  # squares stay finite
+        if shift:
+            c = np.ldexp(c, -shift)
         row = c.mean(1) if self.symmetric else c
         if self.baseline == "none":
             b = np.zeros(k)
@@ -148,11 +155,22 @@ class PGPE:
             g_mu = centred * eps / sd
         g_sd = centred * (eps**2 - 1) / sd
         terms = np.hstack([g_mu, g_sd])
+        out = [terms.mean(0), terms.std(0, ddof=1) / np.sqrt(k), row.mean(),
+               row.std(ddof=1) / np.sqrt(k), terms]  # fmt: skip
+        if shift:
+            with np.errstate(over="ignore"):
+                out = [np.ldexp(a, shift) for a in out]
+            if not all(np.all(np.isfinite(a)) for a in out):
+                raise FloatingPointError(
+                    f"cost: the PGPE estimate of costs as large as {big:.3g} overflows float64; "
+                    "rescale the task's cost"
+                )
+        gradient, stderr, value, value_stderr, terms = out
         return GradientEstimate(
-            gradient=terms.mean(0),
-            stderr=terms.std(0, ddof=1) / np.sqrt(k),
-            value=float(row.mean()),
-            value_stderr=float(row.std(ddof=1) / np.sqrt(k)),
+            gradient=gradient,
+            stderr=stderr,
+            value=float(value),
+            value_stderr=float(value_stderr),
             ess=float(k),
             n_paths=c.size,
             per_sample=terms,

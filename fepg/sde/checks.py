@@ -157,6 +157,9 @@ def finite_array(value: ArrayLike, name: str) -> NDArray[np.float64]:
     ndarray
         A new float array (never a view of ``value``).
     """
+    kind = np.asarray(value).dtype.kind if not isinstance(value, np.ndarray) else value.dtype.kind
+    if kind not in "fiu":  # a bool, a string or an object is not converted into a number
+        raise ValueError(f"{name} must be an array of numbers, got {value!r:.80}")
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):

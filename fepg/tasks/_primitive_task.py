@@ -396,10 +396,30 @@ class PrimitiveTask:
         float
             The metric.
         """
-        paths = self.noiseless_paths(theta)
+        return self._metric(self.noiseless_paths(theta))
+
+    def _metric(self, paths: Paths) -> float:
         if self.metric is None:
             return float(self._state_cost(paths, 1)[0])
         return float(output_array(self.metric(paths), (1,), f"{self.name}: metric")[0])
+
+    def noiseless_summary(self, theta: ArrayLike) -> tuple[float, float]:
+        """:meth:`noiseless_cost` and :meth:`noiseless_metric` of θ from one rollout.
+
+        Parameters
+        ----------
+        theta : array_like, shape (P,)
+            The parameters θ.
+
+        Returns
+        -------
+        cost : float
+        metric : float
+        """
+        theta = self.check_theta(theta)
+        paths = self.noiseless_paths(theta)
+        cost = float(self._state_cost(paths, 1)[0]) + self.control_cost(theta)
+        return cost, self._metric(paths)
 
     def costs(self, thetas: ArrayLike, seed: SeedLike = None) -> NDArray[np.float64]:
         """The cost of one deterministic rollout per θ_i: the parameter-space regime.

@@ -84,6 +84,12 @@ class CEM(GaussianSearch):
         self.extra_std = min_std_bound(extra_std, self.n_params)
         # ⌈ρ K⌉ with a guard against 0.2 * 20 = 4.000000000000001
         self.n_elite = max(1, min(self.n_rollouts, math.ceil(rho * self.n_rollouts - 1e-9)))
+        if self.n_elite < 2 and alpha == 1 and not np.any(self.extra_std > 0):
+            raise ValueError(
+                f"elite_fraction {rho} of n_rollouts {self.n_rollouts} keeps {self.n_elite} "
+                "elite, whose covariance is 0: the search would collapse after one update; "
+                "give n_rollouts * elite_fraction >= 2, smoothing < 1 or extra_std > 0"
+            )
 
     def __repr__(self) -> str:
         return (

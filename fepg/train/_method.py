@@ -20,14 +20,13 @@ A method, in the style of pycma's ``OOOptimizer`` (``ask``/``tell``/``stop``/``r
 
 from __future__ import annotations
 
+import json
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fepg.tasks import ParameterRollouts, Request
-
-from ._rng import rng_state
 
 __all__ = ["Method", "MethodBase", "ask_tell_error"]
 
@@ -109,7 +108,8 @@ class MethodBase:
             parameter vectors, one rollout each.
         """
         if self._pending is None:
-            self._rng_before = rng_state(self._rng)  # what state() reports while pending
+            # what state() reports while pending (a fresh dict; made JSON-able only if asked)
+            self._rng_before = self._rng.bit_generator.state
             self._pending = self._ask()
         return self._pending
 
@@ -150,7 +150,7 @@ class MethodBase:
         """
         state = self._state()
         if self._pending is not None:
-            state["rng"] = self._rng_before
+            state["rng"] = json.loads(json.dumps(self._rng_before))
         return state
 
     def load_state(self, state: dict) -> None:

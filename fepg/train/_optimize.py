@@ -99,7 +99,8 @@ def optimize(
         primitive whose rollouts are one vectorised filter pass, which gains nothing).
     monitor : bool
         Record ``task.noiseless_cost(method.mean)`` and ``task.noiseless_metric(method.mean)``
-        (where the task has them) after each update (not counted).
+        (where the task has them; from one rollout where it has ``noiseless_summary``)
+        after each update (not counted).
 
     Returns
     -------
@@ -165,8 +166,7 @@ def optimize(
         from tqdm.auto import tqdm
 
         bar = tqdm(total=budget, unit="rollouts", desc=type(method).__name__, leave=False)
-    noiseless = getattr(task, "noiseless_cost", None) if monitor else None
-    metric = getattr(task, "noiseless_metric", None) if monitor else None
+    monitored = _monitor(task) if monitor else None
     steps_per_rollout = int(getattr(task, "n_steps", 0))
     root = root_seed(seed)
     history = History(*_FIXED)
@@ -239,8 +239,9 @@ def optimize(
                 "update": update,
                 "rollouts": used,
                 "steps": used * steps_per_rollout,
-                "cost": float(noiseless(mean)) if noiseless is not None else np.nan,
-                "metric": float(metric(mean)) if metric is not None else np.nan,
+                **(
+                    monitored(mean) if monitored is not None else {"cost": np.nan, "metric": np.nan}
+                ),
                 "mean_cost": mean_cost,
                 "grad_norm": np.nan,
                 "step_size": np.nan,
@@ -274,6 +275,44 @@ def optimize(
 def _result(thetas: list, history: History, stopped: str) -> LearningResult:
     arrays = history.arrays()
     return LearningResult(np.array(thetas), arrays["cost"], arrays, stopped=stopped)
+
+
+def _monitor(task: Any) -> Callable[[NDArray[np.float64]], dict[str, float]] | None:
+    """``mean -> {"cost", "metric"}``, the monitoring of the mean after an update: from one
+    rollout where the task has ``noiseless_summary`` (cost and metric at once). A NaN
+    from a task method is refused naming it, never recorded in silence."""
+    name = type(task).__name__
+
+    def number(value: Any, method: str) -> float:
+        try:
+            out = float(value)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name}.{method} must return a number, got {value!r:.60}") from None
+        if np.isnan(out):
+            raise ValueError(f"{name}.{method} returned NaN for the method's mean")
+        return out
+
+    summary = getattr(task, "noiseless_summary", None)
+    if callable(summary):
+
+        def both(mean):
+            cost, metric = summary(mean)
+            return {"cost": number(cost, "noiseless_summary"),
+                    "metric": number(metric, "noiseless_summary")}  # fmt: skip
+
+        return both
+    cost = getattr(task, "noiseless_cost", None)
+    metric = getattr(task, "noiseless_metric", None)
+    if cost is None and metric is None:
+        return None
+
+    def each(mean):
+        return {
+            "cost": number(cost(mean), "noiseless_cost") if cost is not None else np.nan,
+            "metric": number(metric(mean), "noiseless_metric") if metric is not None else np.nan,
+        }
+
+    return each
 
 
 def _check_method(method: Any) -> None:

@@ -173,13 +173,26 @@ class ParameterGradient(MethodBase):
         g = self.estimator(c, eps, self._std).gradient
         p = self._mean.size
         alpha = self.step_size / (1.0 + self.decay * self._updates)
-        self._mean = self._mean - alpha * g[:p]
+        with np.errstate(over="ignore"):
+            mean = self._mean - alpha * g[:p]
+        if not np.all(np.isfinite(mean)):
+            raise FloatingPointError(
+                f"the step of update {self._updates} made the mean NaN or inf (|g| up to "
+                f"{np.abs(g[:p]).max():.3g}); lower step_size or rescale the task's cost"
+            )
+        self._mean = mean
         if self.std_step_size > 0:
             self._std = np.maximum(self._std - self.std_step_size * g[p:], self.min_std)
             self._std = np.maximum(self._std, 1e-12)
         self._updates += 1
         return {
             "step_size": alpha,
-            "grad_norm": float(np.linalg.norm(g[:p])),
+            "grad_norm": _norm(g[:p]),
             "std": float(np.sqrt(np.mean(self._std**2))),
         }
+
+
+def _norm(g: NDArray[np.float64]) -> float:
+    """‖g‖ without overflow for entries near the float64 limit."""
+    scale = float(np.abs(g).max()) if g.size else 0.0
+    return 0.0 if scale == 0 else scale * float(np.linalg.norm(g / scale))

@@ -69,7 +69,12 @@ def pi2_weights(step_costs: ArrayLike, eliteness: float) -> NDArray[np.float64]:
         Each column sums to 1; uniform in a column whose costs to go are equal.
     """
     c = np.asarray(step_costs, dtype=float)
-    to_go = np.cumsum(c[:, ::-1], axis=1)[:, ::-1]
+    with np.errstate(over="ignore"):
+        to_go = np.cumsum(c[:, ::-1], axis=1)[:, ::-1]
+        finite = np.all(np.isfinite(to_go)) and np.all(np.isfinite(np.ptp(to_go, axis=0)))
+    if not finite:  # finite costs whose sums overflow: the weights are scale-free
+        c = c / np.abs(c).max()
+        to_go = np.cumsum(c[:, ::-1], axis=1)[:, ::-1]
     lo = to_go.min(axis=0)
     span = to_go.max(axis=0) - lo
     flat = span == 0

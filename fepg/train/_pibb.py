@@ -65,7 +65,11 @@ def pibb_weights(costs: ArrayLike, eliteness: float) -> NDArray[np.float64]:
         Uniform when all costs are equal.
     """
     c = np.asarray(costs, dtype=float)
-    lo, span = c.min(), c.max() - c.min()
+    with np.errstate(over="ignore"):
+        lo, span = c.min(), c.max() - c.min()
+    if not np.isfinite(span):  # finite costs whose span overflows: the weights are scale-free
+        c = c / np.abs(c).max()
+        lo, span = c.min(), c.max() - c.min()
     if span == 0:
         return np.full(c.shape, 1.0 / c.size)
     if math.isinf(eliteness):

@@ -116,10 +116,17 @@ def reps_weights(costs: ArrayLike, epsilon: float) -> tuple[NDArray[np.float64],
     eps = positive(epsilon, "epsilon")
     k = c.size
     uniform = np.full(k, 1.0 / k)
-    span = float(c.max() - c.min())
+    with np.errstate(over="ignore"):
+        span = float(c.max() - c.min())
+    scale = 1.0
+    if not math.isfinite(span):  # finite costs whose span overflows: w is scale-free
+        scale = float(np.abs(c).max())
+        c = c / scale
+        span = float(c.max() - c.min())
     if span == 0:
         return uniform, math.inf
     x = (c - c.min()) / span
+    span *= scale  # η in cost units (inf where that overflows)
     best = x == 0
     greedy = best / best.sum()
     if _kl_to_uniform(greedy) <= eps:
