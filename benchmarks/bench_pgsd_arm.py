@@ -209,7 +209,8 @@ REINFORCE_ROLLOUTS, REINFORCE_STEPS = 8, 50
 
 
 def run_reinforce_resets(alpha: float, sigma: float, n_steps: int, seed: int):
-    """The result, with per-step costs (n_steps,) and final θ, or None if it diverged."""
+    """The result, with per-step costs ``history["step_costs"]`` (n_steps,) and final θ, or
+    None if it diverged."""
     task = setup()["task"]
     try:
         with np.errstate(all="ignore"):
@@ -226,7 +227,7 @@ def run_reinforce_resets(alpha: float, sigma: float, n_steps: int, seed: int):
         if "NaN or inf" not in str(exc):
             raise
         return None
-    return rec if np.all(np.isfinite(rec.costs)) else None
+    return rec if np.all(np.isfinite(rec.history["step_costs"])) else None
 
 
 # REINFORCE without resets: the same K and L, but the episodes are consecutive pieces of
@@ -247,7 +248,7 @@ def run_reinforce_no_resets(alpha: float, sigma: float, n_steps: int, seed: int)
         if "NaN or inf" not in str(exc):
             raise
         return None
-    return rec if np.all(np.isfinite(rec.costs)) else None
+    return rec if np.all(np.isfinite(rec.history["step_costs"])) else None
 
 
 LEARNERS = (
@@ -268,7 +269,8 @@ def tune_job(args):
     rec = learn(method, setting, n_steps, seed)
     if rec is None:
         return method, setting, seed, np.inf, True
-    final = rec.costs[-LAP:].mean() if n_laps else rec.costs.mean()
+    costs = rec.history["step_costs"]  # per step of the ongoing (nominal) trajectory
+    final = costs[-LAP:].mean() if n_laps else costs.mean()
     diverged = not np.isfinite(final) or final > DIVERGE_FACTOR * pd_final
     # the learned θ must also hold up frozen, on a fresh lap from the lap start
     fresh_seed = FRESH_OFFSET + seed
@@ -294,14 +296,16 @@ def eval_job(args):
             out["costs"][method] = np.full(n_steps, np.nan)
             out["fresh"][method] = np.nan
             continue
-        out["costs"][method] = rec.costs
+        out["costs"][method] = rec.history["step_costs"]  # the learning curve, per step
         out["fresh"][method] = policy_costs(rec.theta, n_fresh, fresh_seed).mean()
         if method == "PGSD":
             out["validation_traj"] = (rec.states, rec.controls)
         if method in REINFORCES:  # the stability target is PGSD's (and TG's) only
             continue
         half = learn(method, half_alphas[method], n_steps, seed)
-        out["half"][method] = np.nan if half is None else float(half.costs[-LAP:].mean())
+        out["half"][method] = (
+            np.nan if half is None else float(half.history["step_costs"][-LAP:].mean())
+        )
         out["fresh"][method + " @ α_max/2"] = (
             np.nan if half is None else policy_costs(half.theta, n_fresh, fresh_seed).mean()
         )

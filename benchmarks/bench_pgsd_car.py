@@ -183,7 +183,7 @@ def tune_job(args):
     rec = learn(method, alpha, n_steps, seed)
     if rec is None:
         return method, alpha, seed, np.inf, True
-    final = rec.costs[-lap:].mean()
+    final = rec.history["step_costs"][-lap:].mean()  # per step: the final lap
     diverged = not np.isfinite(final) or final > DIVERGE_FACTOR * pd_final
     return method, alpha, seed, float(final), bool(diverged)
 
@@ -206,7 +206,9 @@ def eval_job(args):
         if rec is None:
             out["tracking"][method] = out["total"][method] = np.full(n_steps, np.nan)
             continue
-        out["tracking"][method], out["total"][method] = rec.tracking, rec.costs
+        # the learning curves, per step of the trajectory
+        out["tracking"][method] = rec.history["step_tracking"]
+        out["total"][method] = rec.history["step_costs"]
         out["traj"][method] = (rec.states, rec.controls)
         out["theta"][method] = rec.theta
     return out

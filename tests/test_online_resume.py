@@ -21,6 +21,7 @@ from fepg.train import JumpSignRule, RecedingHorizon, run_online
 
 ARM, CAR = arm_tracking(), car_tracking()
 N, EVERY, STOP = 200, 50, 137  # interrupted at step 137: the checkpoint holds 100 steps
+STEP_CURVES = ("step_costs", "step_tracking", "step_thetas")  # RecedingHorizon's, per step
 
 
 LEARNER_OPTIONS = ("step_size", "exploration", "s0")
@@ -109,12 +110,15 @@ def test_online_checkpoint_is_plain_npz_with_the_generator_as_json(tmp_path):
     with np.load(path, allow_pickle=False) as data:
         assert_array_equal(data["state/states"], result.states)
         assert_array_equal(data["state/controls"], result.controls)
-        assert_array_equal(data["thetas"], result.thetas)
+        assert_array_equal(data["thetas"], result.thetas)  # per update
+        assert_array_equal(data["state/step_thetas"], result.history["step_thetas"])  # per step
         for key, values in result.history.items():
-            assert_array_equal(data[f"history/{key}"], values)
+            if key not in STEP_CURVES:
+                assert_array_equal(data[f"history/{key}"], values)
         meta = json.loads(str(data["meta"]))
     assert meta["counters"]["steps"] == 60
-    assert sorted(meta["history"]) == sorted(result.history)
+    # the per-step curves are the learner's state (θ) or recomputed from it (the costs)
+    assert sorted(meta["history"]) == sorted(k for k in result.history if k not in STEP_CURVES)
     assert meta["state"]["rng"]["bit_generator"] == "PCG64"
     assert isinstance(meta["state"]["rng"]["state"]["state"], int)
 
@@ -159,11 +163,15 @@ def test_online_checkpoint_of_more_steps_than_n_steps_is_refused(tmp_path):
 @pytest.mark.parametrize(
     ("damage", "problem"),
     [
-        (lambda d: d.pop("state/xi"), r"KeyError\('xi'\)"),
-        (lambda d: d.update(thetas=d["thetas"][:-1]), r"thetas must hold"),
+        # edits that still parse are refused by the checksum, which names the field
+        (lambda d: d.pop("state/xi"), r"checksum does not match \(field state/xi removed"),
+        (
+            lambda d: d.update({"state/step_thetas": d["state/step_thetas"][:-1]}),
+            r"checksum does not match \(field state/step_thetas changed",
+        ),
         (
             lambda d: d.update({"state/states": np.full_like(d["state/states"], np.nan)}),
-            r"states must hold",
+            r"checksum does not match \(field state/states changed",
         ),
         (lambda d: d.pop("history/grad_norm"), r"history/grad_norm"),
         (lambda d: d.update(meta=np.array("{not json")), r"JSONDecodeError"),
@@ -188,7 +196,7 @@ def test_a_damaged_generator_state_is_a_file_format_error(tmp_path):
     meta["state"]["rng"] = {"bit_generator": "MT19937", "state": {}}
     data["meta"] = np.array(json.dumps(meta))
     write_npz(path, {k: v for k, v in data.items() if k != "format"}, kind="checkpoint")
-    with pytest.raises(FileFormatError, match=r"damaged: .*not one of PCG64"):
+    with pytest.raises(FileFormatError, match=r"damaged: .*checksum .*\(field meta\.state changed"):
         online(n_steps=60, checkpoint=path)
 
 
@@ -311,5 +319,7 @@ def test_jump_checkpoint_refusals(tmp_path):
     data = read_npz(path, kind="checkpoint")
     data["state/controls"] = data["state/controls"][:-1]
     write_npz(path, {k: v for k, v in data.items() if k != "format"}, kind="checkpoint")
-    with pytest.raises(FileFormatError, match=r"jump\.npz is damaged: .*50 trials need"):
+    with pytest.raises(
+        FileFormatError, match=r"jump\.npz is damaged: .*field state/controls changed"
+    ):
         jump(checkpoint=path)

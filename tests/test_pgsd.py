@@ -302,8 +302,10 @@ def test_signed_and_true_gradients_agree_on_a_DS_system():
         online = run_online(
             RecedingHorizon(est, step_size=0.03, s0=z), task, theta0, n_steps=200, seed=1
         )
-        assert online.costs.mean() < 0.3 * base
-        assert online.costs[-50:].mean() < 0.01 * base
+        step = online.history["step_costs"]  # (200,), a cost per step
+        assert step.shape == (200,) and np.array_equal(online.costs, step[h - 1 :])
+        assert step.mean() < 0.3 * base
+        assert step[-50:].mean() < 0.01 * base
 
 
 # == the arm: online PGSD vs PD vs TV-LQR =====================================================
@@ -322,7 +324,7 @@ def test_online_pgsd_beats_pd_and_lqr_beats_both(arm_task):
     rec = run_online(
         RecedingHorizon(est, step_size=0.2), arm_task, theta_pd, n_steps=LAP, seed=seed
     )
-    pgsd_online = rec.tracking.mean()
+    pgsd_online = rec.history["step_tracking"].mean()  # per step, the whole lap
     pd_fresh = tracking(*arm_task.rollout(theta_pd, LAP, seed=fresh)[:2])
     pgsd_fresh = tracking(*arm_task.rollout(rec.theta, LAP, seed=fresh)[:2])
     lqr = tracking_lqr(arm, ref, ff, Q_ARM, np.full(2, 1e-6))
@@ -385,15 +387,20 @@ def test_issue_targets_on_one_lap_from_pure_pd(arm_pd_task, seed):
     fresh = 100 + seed
     pd_fresh = cost(*task.rollout(th0, LAP, seed=fresh)[:2]).mean()
     frozen = cost(*task.rollout(pgsd.theta, LAP, seed=fresh)[:2]).mean()
-    final = pgsd.costs[250:].mean()
-    assert 1 - pgsd.costs[:250].mean() / pd[:250].mean() >= 0.5
+    step = pgsd.history["step_costs"]  # (LAP,), a cost per step
+    assert np.array_equal(pgsd.costs, step[4:])  # per update: from step H - 1 = 4 on
+    final = step[250:].mean()
+    assert 1 - step[:250].mean() / pd[:250].mean() >= 0.5
     assert 1 - final / pd[250:].mean() >= 0.9
     assert 1 - frozen / pd_fresh >= 0.85
-    assert final <= 1.5 * true_pg.costs[250:].mean()
+    assert final <= 1.5 * true_pg.history["step_costs"][250:].mean()
     assert final <= 10 * lqr_cost[250:].mean()
-    assert resets.costs.shape == (LAP,)  # with resets: per step of the nominal trajectory
-    assert resets.costs[250:].mean() >= 1.5 * final  # the nominal rollout of steps 250-499
-    assert no_resets.costs[250:].mean() >= 10 * final
+    nominal = resets.history["step_costs"]  # with resets: per step of the nominal trajectory
+    assert nominal.shape == (LAP,) and resets.costs.shape == (LAP // 50,)
+    # per update: the nominal rollout's mean step cost
+    assert np.array_equal(resets.costs, nominal.reshape(-1, 50).mean(1))
+    assert nominal[250:].mean() >= 1.5 * final  # the nominal rollout of steps 250-499
+    assert no_resets.history["step_costs"][250:].mean() >= 10 * final
 
 
 def test_episodic_pgsd_on_the_arm(arm_task):
@@ -426,7 +433,7 @@ def test_online_true_gradient_on_the_arm(arm_task):
     rec = run_online(
         RecedingHorizon(est, step_size=300.0), arm_task, theta_pd, n_steps=n_steps, seed=4
     )
-    assert rec.tracking.mean() < 0.8 * pd
+    assert rec.history["step_tracking"].mean() < 0.8 * pd  # per step, all 250
 
 
 def test_masks_keep_entries_at_zero(arm_task):
@@ -437,8 +444,10 @@ def test_masks_keep_entries_at_zero(arm_task):
     task = dataclasses.replace(arm_task, mask=mask)
     est = SignedDerivative(S_ARM, Q_ARM, R_ARM, 5)
     rec = run_online(RecedingHorizon(est, step_size=0.2), task, theta_pd, n_steps=60, seed=0)
-    assert np.all(rec.thetas[:, ~mask] == 0.0)
-    assert np.any(rec.thetas[-1][mask] != rec.thetas[0][mask])
+    steps = rec.history["step_thetas"]  # θ before every step and after the last
+    assert steps.shape == (61, 7, 2) and np.array_equal(rec.thetas, steps[[0, *range(5, 61)]])
+    assert np.all(steps[:, ~mask] == 0.0)
+    assert np.any(steps[-1][mask] != steps[0][mask])
     g = policy_gradient(np.ones((3, 7)), np.ones((3, 2)), 5, mask)
     assert np.all(g[~mask] == 0.0) and np.all(g[mask] == 0.6)
     masked = task.check_theta(np.ones((7, 2)))

@@ -196,14 +196,16 @@ def test_online_control_cost_uses_the_control_before_the_window(car_task):
     est = SignedDerivative(CAR_SIGN_MATRIX, Q_CAR, R_CAR, h)
     mask = CarFeatures.mask()
     rec = run_online(RecedingHorizon(est, step_size=alpha), task, task.theta0, n_steps=n, seed=3)
+    thetas = rec.history["step_thetas"]  # θ before every step and after the last
+    np.testing.assert_array_equal(rec.thetas, thetas[[0, *range(h, n + 1)]])  # per update
     phis = task.features(task.dt * np.arange(n), rec.states[:-1])
     for k in range(h - 1, n):
         w, wu = slice(k + 1 - h, k + 2), slice(k + 1 - h, k + 1)
         prev = rec.controls[k - h] if k >= h else None
         g = est(rec.states[w], rec.controls[wu], np.zeros((h + 1, 6)), phis[wu], mask).gradient
         g = g.reshape(12, 2) + phis[wu].T @ (0.5 * cost.gradient(rec.controls[wu], prev)) / h
-        want = np.where(mask, rec.thetas[k] - alpha * g, 0.0)
-        np.testing.assert_allclose(rec.thetas[k + 1], want, rtol=0, atol=1e-14)
+        want = np.where(mask, thetas[k] - alpha * g, 0.0)
+        np.testing.assert_allclose(thetas[k + 1], want, rtol=0, atol=1e-14)
 
 
 def replay_window(task, theta, s0, xi, t0):
@@ -299,8 +301,10 @@ def test_loops_use_the_closed_loop_true_gradient(car_task, loop):
         step = rec.thetas[1] - rec.thetas[0]
     else:
         rec = run_online(RecedingHorizon(est, step_size=1.0, s0=s0), task, theta, n_steps=h, seed=2)
-        np.testing.assert_array_equal(rec.thetas[:h], np.broadcast_to(theta, (h, 12, 2)))
-        step = rec.thetas[h] - rec.thetas[h - 1]
+        thetas = rec.history["step_thetas"]  # θ before every step and after the last
+        np.testing.assert_array_equal(rec.thetas, thetas[[0, h]])  # one update, at step H - 1
+        np.testing.assert_array_equal(thetas[:h], np.broadcast_to(theta, (h, 12, 2)))
+        step = thetas[h] - thetas[h - 1]
     xi = task.rollout(theta, h, seed=2, s0=s0).xi
     s, u, _ = replay_window(task, theta, s0, xi, 0.0)
     np.testing.assert_allclose(rec.states, s, rtol=0, atol=1e-14)  # the same episode
@@ -322,9 +326,12 @@ def test_masked_entries_stay_exactly_zero(car_task, method):
     mask = CarFeatures.mask()
     theta0 = car_task.features.pd_theta()
     rec = run_online(RecedingHorizon(est, step_size=alpha), car_task, theta0, n_steps=120, seed=6)
-    assert np.all(rec.thetas[:, ~mask] == 0)
+    assert np.all(rec.history["step_thetas"][:, ~mask] == 0)  # at every step
     assert np.abs(rec.theta - theta0)[mask].max() > 1e-4  # and the free ones moved
-    np.testing.assert_allclose(rec.costs - rec.tracking, cost.values(rec.controls), atol=1e-15)
+    step_costs, step_tracking = rec.history["step_costs"], rec.history["step_tracking"]
+    np.testing.assert_array_equal(rec.costs, step_costs[H - 1 :])  # per update
+    np.testing.assert_array_equal(rec.tracking, step_tracking[H - 1 :])
+    np.testing.assert_allclose(step_costs - step_tracking, cost.values(rec.controls), atol=1e-15)
 
 
 def test_sign_matrix_agrees_with_the_dominant_signs_on_a_pd_run(car_task):
@@ -366,7 +373,7 @@ def test_pgsd_beats_pd_by_30_percent_within_three_laps(car_task):
         pd = step_costs(states[:-1], controls, 0 * states[:-1], Q_CAR, R_CAR)[-lap:].mean()
         learner = RecedingHorizon(est, step_size=ALPHA_PGSD)
         rec = run_online(learner, car_task, theta0, n_steps=n, seed=seed)
-        reduction = 1 - rec.tracking[-lap:].mean() / pd
+        reduction = 1 - rec.history["step_tracking"][-lap:].mean() / pd  # per step, lap 3
         print(f"\nseed {seed}: PGSD lap-3 tracking cost {reduction:.1%} below PD")
         assert reduction >= 0.30
 

@@ -178,10 +178,14 @@ def test_arm_with_resets(arm_task):
     frozen = reinforce(arm_task, th0, step_size=0.0, **kw)
     np.testing.assert_allclose(learn.history["start_time"], arm_task.dt * 50 * np.arange(30))
     # the whole ongoing nominal trajectory, its per-step costs, and their per-update means
-    assert learn.costs.shape == learn.tracking.shape == (30 * 50,)
+    step_costs, step_tracking = learn.history["step_costs"], learn.history["step_tracking"]
+    assert step_costs.shape == step_tracking.shape == (30 * 50,)
     assert learn.states.shape == (30 * 50 + 1, 4) and learn.controls.shape == (30 * 50, 2)
-    np.testing.assert_allclose(learn.history["cost"], learn.costs.reshape(30, 50).mean(1))
-    assert np.all(np.isfinite(learn.costs))
+    assert learn.costs.shape == learn.tracking.shape == (30,)
+    np.testing.assert_array_equal(learn.costs, learn.history["cost"])
+    np.testing.assert_allclose(learn.history["cost"], step_costs.reshape(30, 50).mean(1))
+    np.testing.assert_allclose(learn.tracking, step_tracking.reshape(30, 50).mean(1))
+    assert np.all(np.isfinite(step_costs))
     assert learn.history["cost"][-10:].mean() < frozen.history["cost"][-10:].mean()
 
 
@@ -338,9 +342,9 @@ def test_online_without_resets_is_consecutive_episodes():
         sys_, feat, th0, q=q, r=r, alpha=0.05, sigma=0.1, n_steps=60, k=4, steps=5, seed=3, s0=s0
     )
     assert isinstance(rec, LearningResult)
-    assert (
-        rec.costs.shape == (60,) and rec.states.shape == (61, 2) and rec.thetas.shape == (4, 3, 2)
-    )
+    step_costs = rec.history["step_costs"]
+    assert step_costs.shape == (60,) and rec.states.shape == (61, 2)
+    assert rec.costs.shape == (3,) and rec.thetas.shape == (4, 3, 2)
     np.testing.assert_allclose(rec.states, states, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(rec.thetas, thetas, rtol=1e-12, atol=1e-14)
     np.testing.assert_allclose(rec.history["episode_costs"], costs, rtol=1e-12)
@@ -348,14 +352,19 @@ def test_online_without_resets_is_consecutive_episodes():
     # per-step costs follow run_online's convention C_k = e_kᵀ Q e_k + u_kᵀ R u_k
     e = rec.states[:-1] - feat.target
     np.testing.assert_allclose(
-        rec.costs, np.sum(q * e**2, 1) + np.sum(r * rec.controls**2, 1), rtol=1e-12
+        step_costs, np.sum(q * e**2, 1) + np.sum(r * rec.controls**2, 1), rtol=1e-12
     )
+    np.testing.assert_allclose(rec.history["step_tracking"], np.sum(q * e**2, 1), rtol=1e-12)
+    # an update's cost: the mean step cost C_k of its K episodes' 20 steps
+    np.testing.assert_array_equal(rec.costs, step_costs.reshape(3, 20).mean(1))
     # an incomplete last update is not applied: 62 steps still give 3 updates
     learner = OnlineReinforce(
         REINFORCE, step_size=0.05, exploration=0.1, n_rollouts=4, episode_steps=5, s0=s0
     )
     more = run_online(learner, task, th0, n_steps=62, seed=3)
-    assert more.thetas.shape == (4, 3, 2) and more.costs.shape == (62,)
+    assert more.thetas.shape == (4, 3, 2) and more.costs.shape == (3,)
+    assert more.history["step_costs"].shape == (62,)
+    np.testing.assert_array_equal(more.costs, rec.costs)
     np.testing.assert_allclose(more.states[:61], rec.states, rtol=1e-12)
 
 

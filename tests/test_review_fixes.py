@@ -48,8 +48,10 @@ def test_n_updates_counts_updates_not_steps():
     task = arm_tracking()
     learner = RecedingHorizon(task.signed_derivative(), step_size=0.1)
     rec = run_online(learner, task, task.theta0, n_steps=10, seed=0)
-    assert rec.thetas.shape[0] == 11  # θ before every step and after the last
+    assert rec.history["step_thetas"].shape[0] == 11  # θ before every step and after the last
     assert rec.n_updates == 10 - task.horizon + 1 == len(rec.history["step"])
+    assert rec.thetas.shape[0] == rec.n_updates + 1 == 7  # θ before the first update and after each
+    assert rec.costs.shape == (rec.n_updates,) and rec.history["step_costs"].shape == (10,)
 
 
 def test_checkpoint_needs_a_fixed_seed(tmp_path):

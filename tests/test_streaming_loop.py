@@ -33,16 +33,19 @@ H = ARM.horizon
 JUMP = jump_task(n_train=40, seed=1)
 K, L = 3, 10  # REINFORCE's episodes per update and steps per episode; EpisodeGradient's L
 FIELDS = ("thetas", "costs", "tracking", "states", "controls")
+STEP_CURVES = ("step_costs", "step_tracking", "step_thetas")  # per step, not per update
 
 
 class Case:
     """A learner on its task: the steps its first update needs and each further one.
 
-    ``per_step``: θ is kept before every step (RecedingHorizon), else once per update.
+    Every learner's ``thetas`` (U+1, ...) and ``costs`` (U,) are per update.
+    ``per_step``: θ is also kept before every step, in ``history["step_thetas"]``
+    (RecedingHorizon), and the per-step curves ``history["step_costs"]`` cover every step.
     ``ongoing``: ``states`` and ``controls`` are one ongoing trajectory (a prefix of a
-    longer run's), else the last episode's. ``cost_steps``: the costs are per step of
-    the ongoing trajectory (``cost_steps`` of them per update, after the first), else one
-    per update.
+    longer run's), else the last episode's. ``cost_steps``: the history also holds the
+    per-step curves of the ongoing trajectory (``cost_steps`` of them per update), each
+    update's cost their mean.
     """
 
     def __init__(self, make, task, first, per, *, per_step=False, ongoing=False, cost_steps=0):
@@ -53,13 +56,39 @@ class Case:
         """The steps ``updates`` updates take."""
         return self.first + (updates - 1) * self.per
 
-    def n_thetas(self, updates):
-        return (self.steps(updates) if self.per_step else updates) + 1
-
-    def n_costs(self, updates):
+    def n_step_costs(self, updates):
+        """The length of ``history["step_costs"]`` after ``updates`` updates (0: none)."""
         if self.per_step:
             return self.steps(updates)
-        return updates * self.cost_steps if self.cost_steps else updates
+        return updates * self.cost_steps
+
+    def run(self, n_steps, seed=3, **options):
+        return run_online(self.make(), self.task, self.task.theta0, n_steps=n_steps, seed=seed,
+                          **options)  # fmt: skip
+
+
+def assert_per_update(result, case, updates):
+    """``thetas`` (U+1, ...), ``costs`` and ``tracking`` (U,), and the per-step curves."""
+    assert result.thetas.shape == (updates + 1, *np.shape(case.task.theta0))
+    assert result.costs.shape == (updates,)
+    if result.tracking is not None:
+        assert result.tracking.shape == (updates,)
+    n = case.n_step_costs(updates)
+    if not n:
+        assert not any(key in STEP_CURVES for key in result.history)
+        return
+    step_costs, step_tracking = result.history["step_costs"], result.history["step_tracking"]
+    assert step_costs.shape == step_tracking.shape == (n,)
+    if case.per_step:  # update u is the one at step H - 1 + u, θ after it the next step's
+        step_thetas = result.history["step_thetas"]
+        assert step_thetas.shape == (n + 1, *np.shape(case.task.theta0))
+        assert_array_equal(result.costs, step_costs[H - 1 :])
+        assert_array_equal(result.tracking, step_tracking[H - 1 :])
+        assert_array_equal(result.costs, step_costs[result.history["step"].astype(int)])
+        assert_array_equal(result.thetas, step_thetas[[0, *range(H, n + 1)]])
+    else:  # an update's cost: the mean step cost of its cost_steps steps
+        assert_array_equal(result.costs, step_costs.reshape(updates, -1).mean(1))
+        assert_array_equal(result.tracking, step_tracking.reshape(updates, -1).mean(1))
 
     def run(self, n_steps, seed=3, **options):
         return run_online(self.make(), self.task, self.task.theta0, n_steps=n_steps, seed=seed,
@@ -148,8 +177,13 @@ def assert_starts(part, whole, updates, case):
         x, y = getattr(part, name), getattr(whole, name)
         if x is not None:
             assert_array_equal(x, y[: len(x)], err_msg=name)
+    assert part.history.keys() == whole.history.keys()
     for key in part.history:
-        if key != "seconds":
+        if key in STEP_CURVES:  # per step: a prefix of the longer trajectory's
+            x = part.history[key]
+            assert len(x) == case.n_step_costs(updates) + (key == "step_thetas")
+            assert_array_equal(x, whole.history[key][: len(x)], err_msg=key)
+        elif key != "seconds":
             assert_array_equal(part.history[key], whole.history[key][:updates], err_msg=key)
 
 
@@ -161,8 +195,7 @@ def test_a_spent_budget_stops_the_run(name):
     assert isinstance(result, LearningResult) and result.stopped == "budget"
     assert result.n_updates == 4 and result.steps == case.steps(4)
     assert_array_equal(result.history["steps"], [case.steps(u) for u in (1, 2, 3, 4)])
-    assert result.thetas.shape[0] == case.n_thetas(4)
-    assert result.costs.shape[0] == case.n_costs(4)
+    assert_per_update(result, case, 4)
     assert np.all(np.isfinite(result.thetas)) and np.all(np.isfinite(result.costs))
 
 
@@ -179,14 +212,13 @@ def test_a_callback_returning_true_stops_after_that_update(name):
     assert stopped.stopped == "callback"
     assert [c[0] for c in calls] == [1, 2]
     assert stopped.n_updates == 2 and stopped.steps == case.steps(2)
-    assert {len(v) for v in stopped.history.values()} == {2}
-    assert stopped.thetas.shape[0] == case.n_thetas(2)
-    assert stopped.costs.shape[0] == case.n_costs(2)
-    if stopped.tracking is not None:
-        assert stopped.tracking.shape == stopped.costs.shape
+    assert {len(v) for k, v in stopped.history.items() if k not in STEP_CURVES} == {2}
+    assert_per_update(stopped, case, 2)
     # the callback saw θ after each update and the update's record
     for update, theta, record in calls:
-        assert_array_equal(theta, stopped.thetas[case.n_thetas(update) - 1])
+        assert_array_equal(theta, stopped.thetas[update])
+        if case.per_step:  # θ before the step after the update's
+            assert_array_equal(theta, stopped.history["step_thetas"][case.steps(update)])
         for key, value in record.items():
             assert stopped.history[key][update - 1] == value, key
     # bit for bit the start of the uninterrupted run, and the run of exactly 2 updates

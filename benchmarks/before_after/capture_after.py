@@ -16,7 +16,14 @@ calls:
 - ``train``'s ``seed`` defaults to None now: every case passes its seed explicitly (they
   did before too);
 - the streaming loops are ``run_online`` with a learner (``RecedingHorizon``,
-  ``EpisodeGradient``, ``Reinforce``, ``OnlineReinforce``, ``JumpSignRule``).
+  ``EpisodeGradient``, ``Reinforce``, ``OnlineReinforce``, ``JumpSignRule``);
+- the :class:`fepg.train.LearningResult` is per update in every loop: the learners along
+  one trajectory (``RecedingHorizon``, ``OnlineReinforce``, ``Reinforce(resets=True)``)
+  keep the per-step ``costs`` and ``tracking`` of before in ``history/step_costs`` and
+  ``history/step_tracking``, and ``RecedingHorizon`` its θ per step in
+  ``history/step_thetas`` (stored under those keys, mapped in ``compare.py``'s
+  ``FIELD_MAP``); their new per-update ``costs``, ``tracking`` and ``thetas`` are stored
+  too and checked here against the per-step curves (:func:`check_per_update`).
 
 Per case it stores, under ``<case>/<field>``: ``thetas``, ``costs``, every
 ``history/<column>`` but the wall time ``seconds``, and ``states``, ``controls`` and
@@ -582,10 +589,37 @@ ESTIMATE_FIELDS = (
 )
 
 
+def check_per_update(name: str, result: object) -> None:
+    """A learner's per-update ``costs``, ``tracking`` (and ``thetas``) are its per-step
+    curves at the updates, bit for bit: for ``RecedingHorizon`` (with
+    ``history["step_thetas"]``) the step costs from step H−1 on and θ at steps 0, H, ..., N;
+    else (REINFORCE along one trajectory) the mean of each update's equal share of steps."""
+    history = result.history
+    step_costs, step_tracking = history["step_costs"], history["step_tracking"]
+    u = len(result.costs)
+    if "step_thetas" in history:
+        h = len(step_costs) - u + 1  # updates from step H − 1 on
+        steps = history["step_thetas"]
+        same = (
+            np.array_equal(result.costs, step_costs[h - 1 :])
+            and np.array_equal(result.tracking, step_tracking[h - 1 :])
+            and np.array_equal(result.costs, step_costs[history["step"].astype(int)])
+            and np.array_equal(result.thetas, steps[[0, *range(h, len(steps))]])
+        )
+    else:
+        costs = step_costs.reshape(u, -1).mean(1)
+        tracking = step_tracking.reshape(u, -1).mean(1)
+        same = np.array_equal(result.costs, costs) and np.array_equal(result.tracking, tracking)
+    if not same:
+        raise RuntimeError(
+            f"{name}: the per-update costs, tracking or thetas are not the per-step curves'"
+        )
+
+
 def fields(result: object) -> dict[str, np.ndarray]:
     """The stored arrays of one result: ``thetas``, ``costs``, ``history/<column>``
-    (no ``seconds``), ``states``, ``controls``, ``tracking`` where present; the fields
-    of a GradientEstimate."""
+    (no ``seconds``; the per-step curves ``history/step_*`` too), ``states``,
+    ``controls``, ``tracking`` where present; the fields of a GradientEstimate."""
     if hasattr(result, "thetas"):
         out = {"thetas": result.thetas, "costs": result.costs}
         for name, column in result.history.items():
@@ -638,6 +672,8 @@ def main(argv: list[str] | None = None) -> int:
         tic = time.perf_counter()
         result = run()
         seconds[name] = time.perf_counter() - tic
+        if "step_costs" in getattr(result, "history", {}):
+            check_per_update(name, result)
         stored = fields(result)
         for field, value in stored.items():
             arrays[f"{name}/{field}"] = value

@@ -25,12 +25,37 @@ import sys
 
 import numpy as np
 
+RECEDING_CASES = (
+    "online_arm_pgsd",
+    "online_arm_model_gradient",
+    "online_arm_model_gradient_a400",
+    "online_car_pgsd",
+)
+"""The RecedingHorizon cases: θ, costs and tracking per step before."""
+ONGOING_CASES = ("reinforce_arm_resets", "reinforce_online_arm")
+"""Reinforce(resets=True) and OnlineReinforce: costs and tracking per step before."""
+STEP_CURVES = {"costs": "history/step_costs", "tracking": "history/step_tracking"}
+
 FIELD_MAP: dict[str, str] = {
     # train's history column of the noiseless cost of the mean: optimize's name (train is
     # optimize(GradientDescent(...)) now). Only the train_* cases had "noiseless_cost"
     # (optimize's cases had "cost" before too). "history/metric", no longer recorded by
     # train, is computed by capture_after.py and stored under its old name.
     "history/noiseless_cost": "history/cost",
+    # the LearningResult is per update in every loop now: the learners along one
+    # trajectory keep their per-step curves in the history (RecedingHorizon its θ per
+    # step too); the new per-update costs, tracking and (RecedingHorizon) thetas are keys
+    # only in AFTER, checked against these curves by capture_after.py
+    **{
+        f"{case}/{old}": f"{case}/{new}"
+        for case in RECEDING_CASES
+        for old, new in {**STEP_CURVES, "thetas": "history/step_thetas"}.items()
+    },
+    **{
+        f"{case}/{old}": f"{case}/{new}"
+        for case in ONGOING_CASES
+        for old, new in STEP_CURVES.items()
+    },
 }
 """BEFORE name -> AFTER name (the redesign's renames)."""
 

@@ -85,7 +85,7 @@ def _learn(spec, task_name, seed, setting, budget):
         learner = RecedingHorizon(estimator, step_size=setting["step_size"])
         result = run_online(learner, base, base.theta0, n_steps=n_steps, seed=seed)
         task = make_task(task_name)
-        thetas = [task.params(th) for th in result.thetas[::ONLINE_EVERY]]
+        thetas = [task.params(th) for th in result.history["step_thetas"][::ONLINE_EVERY]]
         return np.arange(len(thetas), dtype=float) * ONLINE_EVERY, thetas, task
     exploration = setting.get("exploration") if spec.kind == "gradient" else None
     task = make_task(task_name, exploration)

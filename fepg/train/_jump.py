@@ -175,6 +175,11 @@ class JumpSignRule:
             if report(record):
                 return
 
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """The current θ, shape (d,) (a copy)."""
+        return np.array(self.thetas[-1])
+
     def outcome(self) -> dict:
         """The trials so far as :class:`fepg.train.LearningResult` fields.
 

@@ -18,7 +18,8 @@ A learner has
 - ``outcome()``: the run so far, as the fields of a :class:`LearningResult` (``thetas``,
   ``costs`` and, where it has them, ``tracking``, ``states``, ``controls`` and per-update
   arrays to add to the history);
-- ``fields``: the names of its records; ``steps_done``; ``theta_shape``;
+- ``fields``: the names of its records; ``steps_done``; ``theta_shape``; ``theta`` (the
+  current θ);
 - and, to be checkpointed, ``state()`` / ``load_state(state)`` (arrays and JSON-able
   values; ``load_state`` is given the checkpoint's ``thetas`` too).
 """
@@ -59,6 +60,7 @@ class Learner(Protocol):
     fields: tuple[str, ...]
     steps_done: int
     theta_shape: tuple[int, ...]
+    theta: Any
 
     def begin(self, task: Any, theta0: ArrayLike, n_steps: int, rng: np.random.Generator) -> None:
         """Check the fit and set up a run.
@@ -146,10 +148,13 @@ def run_online(
     Returns
     -------
     LearningResult
-        The learner's ``thetas``, ``costs`` (and ``tracking``, ``states``, ``controls``
-        where it has them), the history (one record per update: ``"rollouts"``,
-        ``"steps"``, ``"grad_norm"``, ``"step_size"``, ``"seconds"`` and the learner's
-        own) and ``stopped``.
+        ``thetas`` (U+1, ...) θ before the first update and after each, ``costs`` (U,) a
+        cost per update (and ``tracking`` (U,), ``states``, ``controls`` where the learner
+        has them), the history (one record per update: ``"rollouts"``, ``"steps"``,
+        ``"grad_norm"``, ``"step_size"``, ``"seconds"`` and the learner's own; a learner
+        along one trajectory adds its per-step curves ``"step_costs"`` (N,),
+        ``"step_tracking"`` (N,) and, for :class:`RecedingHorizon`, ``"step_thetas"``
+        (N+1, ...)) and ``stopped``.
 
     Raises
     ------
@@ -215,7 +220,7 @@ def run_online(
         if bar is not None:
             bar.update(steps - bar.n)
         if callback is not None:
-            theta = np.array(learner.outcome()["thetas"][-1])
+            theta = np.array(learner.theta)
             if callback(marks["update"], theta, dict(record)):
                 state["stopped"] = "callback"
                 return True
@@ -245,9 +250,8 @@ def _result(learner: Any, history: History, stopped: str) -> LearningResult:
 def _resume(file, config, learner, history, rng, n_steps) -> None:
     """Load a checkpoint of this configuration into the learner, history and generator."""
     thetas, records, state, counters, _ = load_run(
-        file, config, "another learner or its settings, task, seed or theta0", learner.theta_shape,
-        one_theta_per_record=False,
-    )  # fmt: skip
+        file, config, "another learner or its settings, task, seed or theta0", learner.theta_shape
+    )
     try:
         steps = int(counters["steps"])
         if steps > n_steps:

@@ -199,7 +199,7 @@ class RecedingHorizon:
 
     def state(self) -> dict:
         """The trajectory so far: ``states`` (k+1, n), ``controls`` (k, m), ``xi``
-        (k, n_noise) and ``phis`` (k, d).
+        (k, n_noise), ``phis`` (k, d) and ``step_thetas`` (k+1, d, m).
 
         Returns
         -------
@@ -212,10 +212,21 @@ class RecedingHorizon:
                 np.empty((0, self.task.system.n_noise)),
             )  # fmt: skip
         return {"states": np.array(traj.states[: k + 1]), "controls": np.array(traj.controls[:k]),
-                "xi": np.array(traj.xi[:k]), "phis": self.policy.phis[:k].copy()}  # fmt: skip
+                "xi": np.array(traj.xi[:k]), "phis": self.policy.phis[:k].copy(),
+                "step_thetas": self._step_thetas()}  # fmt: skip
+
+    def _step_thetas(self) -> NDArray[np.float64]:
+        """θ before each of the k steps done and after the last, (k+1, d, m)."""
+        k = self.steps_done
+        return np.concatenate([self.policy.thetas[:k], [self.policy.theta]])
+
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """The current θ, shape (d, m) (a copy)."""
+        return np.array(self.policy.theta)
 
     def load_state(self, state: dict) -> None:
-        """Continue from a :meth:`state` (with ``"thetas"`` (k+1, d, m) and ``"steps"`` k).
+        """Continue from a :meth:`state` (with ``"steps"`` k).
 
         Parameters
         ----------
@@ -226,17 +237,22 @@ class RecedingHorizon:
         d, m = self.theta_shape
         n, q = self.task.system.n_states, self.task.system.n_noise
         shapes = {"states": (k + 1, n), "controls": (k, m), "xi": (k, q), "phis": (k, d),
-                  "thetas": (k + 1, d, m)}  # fmt: skip
+                  "step_thetas": (k + 1, d, m)}  # fmt: skip
         arrays = {}
         for name, shape in shapes.items():
             a = np.asarray(state[name], dtype=float)
             if a.shape != shape or not np.all(np.isfinite(a)):
                 raise ValueError(f"{name} must hold finite numbers of shape {shape}, got {a.shape}")
             arrays[name] = a
+        h, steps = self.estimator.horizon, arrays["step_thetas"]
+        per_update = np.concatenate([steps[:1], steps[h : k + 1]])
+        thetas = np.asarray(state["thetas"], dtype=float)
+        if thetas.shape != per_update.shape or not np.array_equal(thetas, per_update):
+            raise ValueError("thetas disagree with state/step_thetas at the updates")
         policy = self.policy
         policy.k = k
-        policy.phis[:k], policy.thetas[:k] = arrays["phis"], arrays["thetas"][:k]
-        policy.theta = arrays["thetas"][k]
+        policy.phis[:k], policy.thetas[:k] = arrays["phis"], arrays["step_thetas"][:k]
+        policy.theta = arrays["step_thetas"][k]
         self.prefix = Trajectory(arrays["states"], arrays["controls"], arrays["xi"])
         self.steps_done = k
 
@@ -290,14 +306,19 @@ class RecedingHorizon:
         -------
         dict
         """
-        k = self.steps_done
+        k, h = self.steps_done, self.estimator.horizon
         s = self.state()
-        thetas = np.concatenate([self.policy.thetas[:k], [self.policy.theta]])
-        costs = self.task.step_costs(s["states"], s["controls"]) if k else np.empty(0)
-        tracking = (self.task.step_costs(s["states"], s["controls"], tracking=True)
-                    if k else np.empty(0))  # fmt: skip
-        return {"thetas": thetas, "costs": costs, "tracking": tracking,
-                "states": s["states"], "controls": s["controls"]}  # fmt: skip
+        steps = s["step_thetas"]
+        step_costs = self.task.step_costs(s["states"], s["controls"]) if k else np.empty(0)
+        step_tracking = (self.task.step_costs(s["states"], s["controls"], tracking=True)
+                         if k else np.empty(0))  # fmt: skip
+        # update u (from step H−1 on) is the one at step H−1+u: θ after it is θ before the
+        # next step, and its cost is the step's C_k
+        return {"thetas": np.concatenate([steps[:1], steps[h : k + 1]]),
+                "costs": step_costs[h - 1 :], "tracking": step_tracking[h - 1 :],
+                "states": s["states"], "controls": s["controls"],
+                "history": {"step_costs": step_costs, "step_tracking": step_tracking,
+                            "step_thetas": steps}}  # fmt: skip
 
 
 class EpisodeGradient:
@@ -416,6 +437,11 @@ class EpisodeGradient:
                       "step_size": self.step_size}  # fmt: skip
             if report(record):
                 return
+
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """The current θ, shape (d, m) (a copy)."""
+        return np.array(self.thetas[-1])
 
     def outcome(self) -> dict:
         """The episodes so far as :class:`fepg.train.LearningResult` fields.

@@ -48,7 +48,7 @@ less of J_i's variance: this is what the resets buy.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from fepg.gradients import GradientEstimate, LikelihoodRatio, parameter_noise_score, step_costs
 from fepg.sde import SeedLike
@@ -317,6 +317,11 @@ class Reinforce:
             if report(record):
                 return
 
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """The current θ, shape (d, m) (a copy)."""
+        return np.array(self.thetas[-1])
+
     def outcome(self) -> dict:
         """The updates so far as :class:`fepg.train.LearningResult` fields.
 
@@ -332,15 +337,15 @@ class Reinforce:
         out = {"thetas": np.array(self.thetas), "history": extra}
         if not segs:
             return {**out, "costs": np.empty(0), "tracking": np.empty(0)}
-        if self.resets:
+        costs = np.array([seg[1].mean() for seg in segs])
+        tracking = np.array([seg[2].mean() for seg in segs])
+        if self.resets:  # the nominal trajectory goes on: its per-step curves too
             states = np.concatenate([segs[0][0][0][:1]] + [seg[0][0][1:] for seg in segs])
-            return {
-                **out,
-                "costs": np.concatenate([seg[1] for seg in segs]),
-                "tracking": np.concatenate([seg[2] for seg in segs]),
-                "states": states,
-                "controls": np.concatenate([seg[0][1] for seg in segs]),
-            }
+            extra["step_costs"] = np.concatenate([seg[1] for seg in segs])
+            extra["step_tracking"] = np.concatenate([seg[2] for seg in segs])
+            controls = np.concatenate([seg[0][1] for seg in segs])
+            return {**out, "costs": costs, "tracking": tracking, "states": states,
+                    "controls": controls}  # fmt: skip
         return {
             **out,
             "costs": np.array([seg[1].mean() for seg in segs]),
@@ -494,6 +499,11 @@ class OnlineReinforce:
                 if report(record):
                     return
 
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """The current θ, shape (d, m) (a copy)."""
+        return np.array(self.thetas[-1])
+
     def outcome(self) -> dict:
         """The trajectory so far as :class:`fepg.train.LearningResult` fields.
 
@@ -507,8 +517,13 @@ class OnlineReinforce:
             "episode_costs": np.array(self.episode_costs).reshape(-1, self.n_rollouts),
             "start_time": np.array(self.starts[: len(self.episode_costs)], dtype=float),
         }
-        costs = self.task.step_costs(states, controls) if n else np.empty(0)
-        tracking = self.task.step_costs(states, controls, tracking=True) if n else np.empty(0)
+        step_costs = self.task.step_costs(states, controls) if n else np.empty(0)
+        step_tracking = self.task.step_costs(states, controls, tracking=True) if n else np.empty(0)
+        extra.update(step_costs=step_costs, step_tracking=step_tracking)
+        # update u used the steps of its K episodes: its cost is their mean step cost
+        u, span = len(self.episode_costs), self.n_rollouts * self.episode_steps
+        costs = step_costs[: u * span].reshape(u, span).mean(axis=1)
+        tracking = step_tracking[: u * span].reshape(u, span).mean(axis=1)
         return {
             "thetas": np.array(self.thetas),
             "costs": costs,

@@ -21,19 +21,21 @@ class LearningResult:
     Attributes
     ----------
     thetas : ndarray, shape (U+1,) + theta_shape
-        θ before each update and after the last; the per-step loop :func:`run_online`
-        keeps θ before every step and after the last, (N+1, d, m). :attr:`n_updates`
-        counts the history's entries.
-    costs : ndarray, shape (N,) or (U,)
-        The learning curve: the cost of every step where the loop runs along one
-        ongoing trajectory (:func:`run_online`, :func:`run_reinforce_online`,
-        :func:`run_reinforce` with ``resets``), else one cost per update (see each loop).
+        θ before the first update and after each (:attr:`n_updates` = U).
+    costs : ndarray, shape (U,)
+        A cost per update, in every loop: :func:`optimize` the noiseless cost of θ after
+        it; a learner of :func:`run_online` the cost of the experience the update used
+        (the step cost C_k of its step, the mean step cost of its episodes, a jump's
+        failure).
     history : dict of str to ndarray
         One entry per update, each of shape (U, ...). Every loop records
         ``"rollouts"`` (rollouts used so far, every evaluation counted), ``"steps"``
         (system or SDE time steps simulated so far), ``"grad_norm"``, ``"step_size"``
-        and ``"seconds"`` (wall time so far); loops add their own (documented there).
-    tracking : ndarray, shape of ``costs``, optional
+        and ``"seconds"`` (wall time so far); loops add their own (documented there). A
+        learner along one trajectory adds its per-step curves, ``"step_costs"`` (N,),
+        ``"step_tracking"`` (N,) and (:class:`RecedingHorizon`) ``"step_thetas"``
+        (N+1, ...): θ before each step and after the last.
+    tracking : ndarray, shape (U,), optional
         The state part ``e_kᵀ Q e_k`` of the costs, for tracking tasks.
     states : ndarray, shape (N+1, n), optional
         The trajectory (the whole ongoing one, or the last episode's).
