@@ -380,9 +380,10 @@ def test_a_forged_cmaes_checkpoint_is_refused_naming_the_generation(tmp_path):
         data["state/populations"] = data["state/populations"].copy()
         _nudge_population({"populations": data["state/populations"]})
 
+    # a forged file is refused by its checksum first (the state check itself is
+    # test_cmaes_refuses_an_altered_state), naming the field
     _forge(path, ask)
-    with pytest.raises(ValueError, match=r"state\['populations'\]\[2\] is not what this "
-                       r"CMAES asks at update 2"):  # fmt: skip
+    with pytest.raises(ValueError, match=r"checksum does not match \(field state/populations"):
         optimize(cmaes(), LQ, max_rollouts=100, seed=7, checkpoint=path)
 
     def answer(data):
@@ -391,8 +392,7 @@ def test_a_forged_cmaes_checkpoint_is_refused_naming_the_generation(tmp_path):
         _best_cost({"costs": data["state/costs"]})
 
     _forge(path, answer)
-    with pytest.raises(ValueError, match=r"state\['populations'\]\[2\] is not what this "
-                       r"CMAES asks at update 2"):  # fmt: skip
+    with pytest.raises(ValueError, match=r"checksum does not match \(field state/costs"):
         optimize(cmaes(), LQ, max_rollouts=100, seed=7, checkpoint=path)
 
 

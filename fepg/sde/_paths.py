@@ -182,19 +182,26 @@ _DTYPES = {
 
 
 def _inconsistency(p: Paths) -> str:
-    """What is wrong with the shapes of a :class:`Paths`, or ``""``."""
+    """What is wrong with a :class:`Paths`: shapes, dtypes and the arrays' agreement, or ``""``."""
     t, x, grid = np.asarray(p.t), np.asarray(p.x), np.asarray(p.grid)
-    if grid.ndim != 1 or grid.size < 2 or not np.all(np.diff(grid) > 0):
-        return f"grid must be increasing with shape (N+1,), N >= 1, got shape {grid.shape}"
-    if t.ndim != 1 or not np.all(np.isin(t, grid)):
+    if grid.ndim != 1 or grid.size < 2 or not np.all(np.isfinite(grid)):
+        return f"grid must be finite with shape (N+1,), N >= 1, got shape {grid.shape}"
+    if not np.all(np.diff(grid) > 0):
+        return "grid must be increasing"
+    if t.ndim != 1 or t.size == 0 or not np.all(np.isin(t, grid)):
         return f"t (shape {t.shape}) must be times of the grid"
+    if not np.all(np.diff(t) > 0):
+        return "t must be increasing (times of the grid, each once)"
     if x.ndim != 3 or x.shape[1] != t.size:
         return f"x must have shape (K, {t.size}, n) for t of {t.size} times, got {x.shape}"
     k, n_steps = x.shape[0], grid.size - 1
     if p.u is not None and (np.ndim(p.u) != 3 or np.shape(p.u)[:2] != (k, n_steps)):
         return f"u must have shape ({k}, {n_steps}, p), got {np.shape(p.u)}"
-    if p.nonfinite_step is not None and np.shape(p.nonfinite_step) != (k,):
-        return f"nonfinite_step must have shape ({k},), got {np.shape(p.nonfinite_step)}"
+    if p.u is not None and t.size != grid.size:
+        return f"u is stored only with the states at every time of the grid; t holds {t.size}"
+    problem = _flags_inconsistency(p.nonfinite_step, x, t, grid)
+    if problem:
+        return problem
     for name, value in p.totals.items():
         if np.shape(value)[:1] != (k,):
             return f"totals[{name!r}] must have {k} rows, got shape {np.shape(value)}"
@@ -206,18 +213,73 @@ def _inconsistency(p: Paths) -> str:
             return f"noise.dN must have shape ({k}, {n_steps}, q), got {dn.shape}"
         if np.shape(p.noise.t) != grid.shape:
             return f"noise.t must be the grid, shape {grid.shape}, got {np.shape(p.noise.t)}"
+        if not np.all(np.isfinite(dw)):
+            return "noise.dW holds NaN or inf"
+        if dn.size and dn.min() < 0:
+            return f"noise.dN must hold counts >= 0, got {dn.min()}"
         m, q = dw.shape[2], dn.shape[2]
-        if p.noise.I is not None and np.shape(p.noise.I) != (k, n_steps, m, m):
-            return f"noise.I must have shape ({k}, {n_steps}, {m}, {m}), got {np.shape(p.noise.I)}"
+        if p.noise.I is not None:
+            if np.shape(p.noise.I) != (k, n_steps, m, m):
+                got = np.shape(p.noise.I)
+                return f"noise.I must have shape ({k}, {n_steps}, {m}, {m}), got {got}"
+            if not np.all(np.isfinite(p.noise.I)):
+                return "noise.I holds NaN or inf"
         if p.noise.events is not None:
-            problem = _events_inconsistency(p.noise.events, k, n_steps, m, q)
+            problem = _events_inconsistency(p.noise.events, k, n_steps, m, q, dn, grid)
             if problem:
                 return problem
     return ""
 
 
-def _events_inconsistency(ev: JumpEvents, k: int, n_steps: int, m: int, q: int) -> str:
-    """What is wrong with jump events of K paths, N steps, m Brownian motions and q counters."""
+def _flags_inconsistency(flags, x: NDArray, t: NDArray, grid: NDArray) -> str:
+    """What is wrong with ``nonfinite_step`` (K,) given the states, or ``""``.
+
+    A path flagged at step j has finite states up to ``grid[j]`` and a NaN or inf state
+    at ``grid[j + 1]`` (when stored); one flagged -1 (or every path, without flags: a
+    simulation with ``on_nonfinite="raise"``) has finite states only.
+    """
+    k, n_steps = x.shape[0], grid.size - 1
+    finite = np.isfinite(x).all(axis=2)  # (K, S)
+    if flags is None:
+        if not finite.all():
+            row = int(np.flatnonzero(~finite.all(axis=1))[0])
+            return f"x of path {row} holds NaN or inf, but the file has no nonfinite_step flags"
+        return ""
+    flags = np.asarray(flags)
+    if flags.shape != (k,):
+        return f"nonfinite_step must have shape ({k},), got {flags.shape}"
+    if flags.size and (flags.min() < -1 or flags.max() >= n_steps):
+        return (
+            f"nonfinite_step must lie in [-1, {n_steps}), got values in "
+            f"[{flags.min()}, {flags.max()}]"
+        )
+    # the index in t of the first stored time after the flagged step's start
+    step_of_t = np.searchsorted(grid, t)
+    for row in range(k):
+        j = int(flags[row])
+        before = step_of_t <= (n_steps if j < 0 else j)
+        if not finite[row, before].all():
+            s = int(step_of_t[before][~finite[row, before]][0])
+            flag = "-1 (finite)" if j < 0 else str(j)
+            return (
+                f"x of path {row} is NaN or inf at grid step {s}, but nonfinite_step[{row}] is "
+                f"{flag}"
+            )
+        if j >= 0:
+            at = np.flatnonzero(step_of_t == j + 1)
+            if at.size and finite[row, at[0]]:
+                return (
+                    f"nonfinite_step[{row}] is {j}, but x of path {row} is finite at grid "
+                    f"step {j + 1}"
+                )
+    return ""
+
+
+def _events_inconsistency(
+    ev: JumpEvents, k: int, n_steps: int, m: int, q: int, dn: NDArray, grid: NDArray
+) -> str:
+    """What is wrong with jump events of K paths, N steps, m Brownian motions and q
+    counters, given the counts ``dn`` (K, N, q) and the grid, or ``""``."""
     e = np.shape(ev.path)
     for f in _EVENT_FIELDS[:-1]:
         if np.shape(getattr(ev, f)) != e or len(e) != 1:
@@ -231,4 +293,32 @@ def _events_inconsistency(ev: JumpEvents, k: int, n_steps: int, m: int, q: int) 
             return (
                 f"events.{f} must lie in [0, {size}), got values in [{index.min()}, {index.max()}]"
             )
+    path, step, counter = (np.asarray(a, dtype=np.int64) for a in (ev.path, ev.step, ev.counter))
+    time = np.asarray(ev.time)
+    total = int(dn.sum())
+    if path.size != total:
+        return f"events hold {path.size} jumps, but noise.dN counts {total}"
+    counts = np.zeros(dn.shape, dtype=np.int64)
+    np.add.at(counts, (path, step, counter), 1)
+    if not np.array_equal(counts, dn):
+        bad = np.argwhere(counts != dn)[0]
+        a, b, c = (int(i) for i in bad)
+        return (
+            f"events hold {counts[a, b, c]} jumps of path {a}, step {b}, counter {c}, but "
+            f"noise.dN[{a}, {b}, {c}] is {dn[a, b, c]}"
+        )
+    if not (np.all(np.isfinite(time)) and np.all(np.isfinite(ev.mark))):
+        return "events.time and events.mark must be finite"
+    if not np.all(np.isfinite(ev.w_offset)):
+        return "events.w_offset holds NaN or inf"
+    if path.size and not (np.all(time >= grid[step]) and np.all(time < grid[step + 1])):
+        row = int(np.flatnonzero((time < grid[step]) | (time >= grid[step + 1]))[0])
+        return (
+            f"events.time[{row}] = {time[row]!r} is not inside its step {step[row]}, "
+            f"[{grid[step[row]]!r}, {grid[step[row] + 1]!r})"
+        )
+    if path.size > 1:
+        order = np.lexsort((time, step, path))
+        if not np.array_equal(order, np.arange(path.size)):
+            return "events must be sorted by (path, step, time)"
     return ""

@@ -6,10 +6,18 @@ configuration the run was started with (``meta["config"]``, a JSON string) and t
 counters. A run resumes a checkpoint only of its own configuration; any other is refused
 with the settings that differ named (:func:`read_checkpoint`). A random generator's state
 (``Generator.bit_generator.state``, a dict of ints) is stored in ``meta`` as JSON.
+
+A checkpoint is sealed: ``meta["checksum"]`` holds a SHA-256 digest of every array (its
+name, dtype, shape and bytes) and of every other entry of ``meta`` (its JSON), and one
+over all of them. :func:`read_checkpoint` recomputes them and refuses a file whose
+contents were damaged or edited (naming the first field that changed), and
+:func:`load_run` refuses one whose fields disagree with each other (history columns of
+different lengths, decreasing counts, counters that are not the history's).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from os import PathLike
 from pathlib import Path
@@ -126,14 +134,19 @@ def config_difference(saved: str, config: str) -> str:
 
 
 def write_checkpoint(path: str | PathLike, meta: dict, arrays: dict[str, NDArray]) -> Path:
-    """Write a checkpoint atomically: ``arrays`` and ``meta`` as a JSON entry.
+    """Write a checkpoint atomically: ``arrays`` and ``meta`` as a JSON entry, sealed.
+
+    ``meta["checksum"]`` is set to the digests :func:`read_checkpoint` checks: one per
+    array (``"arrays"``), one per other entry of ``meta`` (``"meta"``) and one over all
+    of them (``"sha256"``).
 
     Parameters
     ----------
     path : str or path-like
         The checkpoint (``.npz`` appended when missing).
     meta : dict
-        JSON-able: ``"config"`` (the configuration's JSON) and the loop's counters.
+        JSON-able: ``"config"`` (the configuration's JSON) and the loop's counters (a
+        ``"checksum"`` entry is replaced).
     arrays : dict of str to ndarray
         Numeric arrays (no object arrays).
 
@@ -142,7 +155,74 @@ def write_checkpoint(path: str | PathLike, meta: dict, arrays: dict[str, NDArray
     Path
         The file written.
     """
-    return write_npz(path, {"meta": np.array(json.dumps(meta)), **arrays}, kind="checkpoint")
+    arrays = {k: np.asarray(v) for k, v in arrays.items()}
+    if "meta" in arrays or "format" in arrays:
+        raise ValueError("a checkpoint's arrays cannot be named 'meta' or 'format'")
+    rest = {k: v for k, v in meta.items() if k != "checksum"}
+    # the digests of meta are taken over its JSON as read back (tuples become lists)
+    checksum = _checksum(arrays, json.loads(json.dumps(rest)))
+    text = json.dumps({**rest, "checksum": checksum})
+    return write_npz(path, {"meta": np.array(text), **arrays}, kind="checkpoint")
+
+
+def _array_digest(name: str, value: NDArray) -> str:
+    """SHA-256 of an array's name, dtype, shape and bytes (C order)."""
+    h = hashlib.sha256()
+    h.update(json.dumps([name, value.dtype.str, list(value.shape)]).encode())
+    h.update(np.ascontiguousarray(value).tobytes())
+    return h.hexdigest()
+
+
+def _meta_digest(name: str, value: Any) -> str:
+    """SHA-256 of one entry of ``meta``: its name and its JSON (keys sorted)."""
+    return hashlib.sha256(json.dumps([name, value], sort_keys=True).encode()).hexdigest()
+
+
+def _checksum(arrays: dict[str, NDArray], rest: dict) -> dict:
+    """The digests of a checkpoint: per array, per entry of meta, and over all of them."""
+    per_array = {k: _array_digest(k, arrays[k]) for k in sorted(arrays)}
+    per_meta = {k: _meta_digest(k, rest[k]) for k in sorted(rest)}
+    whole = hashlib.sha256()
+    for k, digest in per_array.items():
+        whole.update(f"array {k} {digest}\n".encode())
+    whole.update(json.dumps(rest, sort_keys=True).encode())
+    return {"arrays": per_array, "meta": per_meta, "sha256": whole.hexdigest()}
+
+
+def _check_checksum(path: Path, arrays: dict[str, NDArray], meta: dict) -> None:
+    """Refuse a checkpoint whose contents are not the ones its checksum was taken of."""
+    stored = meta.get("checksum")
+    if not isinstance(stored, dict) or not all(
+        isinstance(stored.get(k), want)
+        for k, want in (("arrays", dict), ("meta", dict), ("sha256", str))
+    ):
+        raise FileFormatError(
+            f"checkpoint {path} is damaged: it has no checksum (field meta.checksum is "
+            f"{'missing' if stored is None else 'not one'}; a checkpoint of an older fepg "
+            "cannot be resumed: start the run again)"
+        )
+    rest = {k: v for k, v in meta.items() if k != "checksum"}
+    now = _checksum(arrays, rest)
+    if now["sha256"] == stored["sha256"] and now["arrays"] == stored["arrays"]:
+        return
+    field = _changed_field(now, stored)
+    raise FileFormatError(
+        f"checkpoint {path} is damaged: its checksum does not match (field {field}?)"
+    )
+
+
+def _changed_field(now: dict, stored: dict) -> str:
+    """The first field (arrays, then meta entries, by name) whose digest differs."""
+    for group, prefix in (("arrays", ""), ("meta", "meta.")):
+        a, b = now[group], stored[group]
+        for k in sorted(a.keys() | b.keys()):
+            if k not in b:
+                return f"{prefix}{k} added"
+            if k not in a:
+                return f"{prefix}{k} removed"
+            if a[k] != b[k]:
+                return f"{prefix}{k} changed"
+    return "meta.checksum changed"
 
 
 def read_checkpoint(
@@ -169,17 +249,28 @@ def read_checkpoint(
     Raises
     ------
     FileFormatError
-        Not a checkpoint, or its ``meta`` is unreadable (the message names the file).
+        Not a checkpoint, its ``meta`` is unreadable, or its contents do not match its
+        checksum (the message names the file and the first field that changed).
     ValueError
         A checkpoint of another configuration, with the settings that differ.
     """
     path = npz_path(path)
     data = read_npz(path, kind="checkpoint")
     try:
-        meta = json.loads(str(data["meta"]))
+        meta_entry = data["meta"]
+        if meta_entry.dtype.kind != "U" or meta_entry.shape != ():
+            raise TypeError(
+                f"meta has dtype {meta_entry.dtype} and shape {meta_entry.shape}; one string "
+                "expected"
+            )
+        meta = json.loads(str(meta_entry))
+        if not isinstance(meta, dict):
+            raise TypeError(f"meta is a {type(meta).__name__}, not a JSON object")
         saved_config = meta["config"]
     except (KeyError, TypeError, ValueError) as exc:
         raise FileFormatError(f"checkpoint {path} is damaged: {exc!r}") from None
+    _check_checksum(path, {k: v for k, v in data.items() if k != "meta"}, meta)
+    meta.pop("checksum")
     if saved_config != config:
         raise ValueError(
             f"checkpoint {path} was written by another configuration ({what}): "
@@ -189,7 +280,7 @@ def read_checkpoint(
 
 
 def history_columns(data: dict[str, NDArray], names: Any, n: int) -> dict[str, NDArray[np.float64]]:
-    """The ``history/<name>`` columns of a checkpoint, checked: numeric, n entries each.
+    """The ``history/<name>`` columns of a checkpoint, checked: float64, n entries each.
 
     Parameters
     ----------
@@ -207,18 +298,23 @@ def history_columns(data: dict[str, NDArray], names: Any, n: int) -> dict[str, N
     Raises
     ------
     KeyError, TypeError, ValueError
-        A missing or non-numeric column, or one of another length (the caller reports the
-        file as damaged).
+        A missing or non-float64 column, one of another length, a name listed twice, or a
+        ``history/`` array not listed (the caller reports the file as damaged).
     """
     if not isinstance(names, list) or not all(isinstance(k, str) for k in names):
         raise TypeError(f"the history's names are {names!r}, not a list of str")
+    if len(set(names)) != len(names):
+        raise ValueError(f"meta.history lists a column twice: {names!r}")
+    unlisted = sorted(k for k in data if k.startswith("history/") and k[8:] not in names)
+    if unlisted:
+        raise ValueError(f"{unlisted[0]} is not a column of meta.history {names!r}")
     columns = {}
     for k in names:
         column = data[f"history/{k}"]
-        if column.dtype.kind not in "fiu" or column.shape != (n,):
+        if column.dtype != np.float64 or column.shape != (n,):
             raise ValueError(
                 f"history/{k} has dtype {column.dtype} and shape {column.shape}; {n} "
-                "numbers expected"
+                "float64 numbers expected"
             )
         columns[k] = np.asarray(column, dtype=float)
     return columns
@@ -376,8 +472,13 @@ def load_run(
     file = npz_path(path)
     data, meta = read_checkpoint(file, config, what)
     try:
-        thetas = np.asarray(data["thetas"], dtype=float)
-        n = thetas.shape[0] - 1
+        if "thetas" not in data:
+            raise KeyError("thetas")
+        raw = data["thetas"]
+        if raw.dtype != np.float64:
+            raise TypeError(f"thetas has dtype {raw.dtype}; float64 expected")
+        thetas = np.asarray(raw, dtype=float)
+        n = thetas.shape[0] - 1 if thetas.ndim else -1
         if thetas.shape[1:] != tuple(theta_shape) or n < 0 or not np.all(np.isfinite(thetas)):
             raise ValueError(
                 f"thetas has shape {thetas.shape}; finite (U+1, {', '.join(map(str, theta_shape))})"
@@ -388,10 +489,82 @@ def load_run(
         records = history_columns(data, meta["history"], n)
         if "seconds" not in records:
             raise KeyError("history/seconds")
+        _check_records(records)
         state = join_state(data, meta["state"], "state/")
         counters = meta["counters"]
         if not isinstance(counters, dict):
             raise TypeError(f"the counters are {counters!r:.80}, not a dict")
+        _check_counters(counters, records)
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise FileFormatError(f"checkpoint {file} is damaged: {exc!r}") from None
     return thetas, records, state, counters, data
+
+
+_COUNTS = ("update", "rollouts", "steps")
+"""History columns that count (where present): integers >= 0 that never decrease."""
+
+
+def _check_records(records: dict[str, NDArray[np.float64]]) -> None:
+    """Refuse a history whose clock or counts are not what a run records."""
+    seconds = records["seconds"]
+    if not np.all(np.isfinite(seconds)) or np.any(seconds < 0):
+        raise ValueError("history/seconds holds values that are not finite numbers >= 0")
+    if np.any(np.diff(seconds) < 0):
+        at = int(np.flatnonzero(np.diff(seconds) < 0)[0]) + 1
+        raise ValueError(f"history/seconds decreases at record {at}")
+    for k in _COUNTS:
+        column = records.get(k)
+        if column is None:
+            continue
+        if not np.all(np.isfinite(column)) or np.any(column < 0) or np.any(column % 1):
+            raise ValueError(f"history/{k} holds values that are not integers >= 0")
+        if np.any(np.diff(column) < 0):
+            at = int(np.flatnonzero(np.diff(column) < 0)[0]) + 1
+            raise ValueError(f"history/{k} decreases at record {at}")
+
+
+def _counter(counters: dict, name: str) -> int:
+    """``counters[name]``, an int >= 0 (not a bool, a float or a string)."""
+    value = counters[name]
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"counters[{name!r}] is {value!r:.40}, not an integer >= 0")
+    return value
+
+
+def _check_counters(counters: dict, records: dict[str, NDArray[np.float64]]) -> None:
+    """Refuse counters that disagree with the history: ``used``, ``noisy`` and ``keys`` of
+    :func:`fepg.train.optimize`, ``steps`` of :func:`fepg.train.run_online`."""
+    n = records["seconds"].size
+    if "used" in counters:
+        used = _counter(counters, "used")
+        if n and "rollouts" in records and used != records["rollouts"][-1]:
+            raise ValueError(
+                f"counters['used'] is {used}, but the last record of history/rollouts is "
+                f"{records['rollouts'][-1]:g}"
+            )
+    if "noisy" in counters:
+        noisy = _counter(counters, "noisy")
+        if "used" in counters and noisy > counters["used"]:
+            raise ValueError(
+                f"counters['noisy'] is {noisy}, more than the {counters['used']} rollouts "
+                "used (counters['used'])"
+            )
+    if "keys" in counters:
+        keys = counters["keys"]
+        if not isinstance(keys, list) or not all(isinstance(k, str) for k in keys):
+            raise TypeError(f"counters['keys'] is {keys!r:.80}, not a list of str")
+        if keys != sorted(set(keys)):
+            raise ValueError(f"counters['keys'] {keys!r:.80} is not sorted and distinct")
+        missing = [k for k in keys if k not in records]
+        if missing:
+            raise ValueError(f"counters['keys'] names {missing[0]!r}, not a history column")
+        if n and not keys:
+            raise ValueError(f"counters['keys'] is empty after {n} records")
+    if "steps" in counters:
+        steps = _counter(counters, "steps")
+        # steps without an update (the first H-1 of PGSD) are counted but not recorded
+        if n and "steps" in records and steps < records["steps"][-1]:
+            raise ValueError(
+                f"counters['steps'] is {steps}, fewer than the last record of history/steps "
+                f"({records['steps'][-1]:g})"
+            )
