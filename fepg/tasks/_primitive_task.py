@@ -361,7 +361,10 @@ class PrimitiveTask:
         Paths
             The rollout.
         """
-        theta = self.check_theta(theta)
+        return self._noiseless_paths(self.check_theta(theta))
+
+    def _noiseless_paths(self, theta: NDArray[np.float64]) -> Paths:
+        """:meth:`noiseless_paths` of a θ already checked."""
         self.primitive.set_params(theta)
         x = self.primitive.deterministic_states(self.t)[None]
         return Paths(t=self.t, x=x, u=None, noise=None, grid=self.t, method="euler")
@@ -380,7 +383,7 @@ class PrimitiveTask:
             The cost.
         """
         theta = self.check_theta(theta)
-        paths = self.noiseless_paths(theta)
+        paths = self._noiseless_paths(theta)
         return float(self._state_cost(paths, 1)[0]) + self.control_cost(theta)
 
     def noiseless_metric(self, theta: ArrayLike) -> float:
@@ -417,7 +420,7 @@ class PrimitiveTask:
         metric : float
         """
         theta = self.check_theta(theta)
-        paths = self.noiseless_paths(theta)
+        paths = self._noiseless_paths(theta)
         cost = float(self._state_cost(paths, 1)[0]) + self.control_cost(theta)
         return cost, self._metric(paths)
 

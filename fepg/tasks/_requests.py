@@ -121,8 +121,25 @@ class Request:
             return False
 
 
+def _parameters(value: Any, name: str) -> NDArray[np.float64]:
+    """A request's parameters: a float copy, finite (a light :func:`finite_array`: requests
+    are made at every update, mostly from arrays a method just computed)."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+        a = value.copy()
+    else:
+        a = finite_array(value, name)
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} contains NaN or inf")
+    return a
+
+
 def _costs_array(out: Any, expected: tuple[int, ...], where: str) -> NDArray[np.float64]:
     """A task's costs checked: real numbers of the expected shape, all finite."""
+    if isinstance(out, np.ndarray) and out.dtype == np.float64:
+        if out.shape != expected:
+            raise ValueError(f"{where} returned shape {out.shape}; expected {expected}")
+        if np.isfinite(out).all():
+            return out
     try:
         a = np.asarray(out, dtype=float)
     except (TypeError, ValueError):
@@ -152,7 +169,7 @@ class ParameterRollouts(Request):
     task_method: ClassVar[str] = "costs"
 
     def __post_init__(self) -> None:
-        th = finite_array(self.thetas, "thetas")
+        th = _parameters(self.thetas, "thetas")
         if th.ndim != 2 or th.shape[0] < 1 or th.shape[1] < 1:
             raise ValueError(f"thetas must have shape (K, P), K, P >= 1, got shape {th.shape}")
         object.__setattr__(self, "thetas", th)
@@ -208,7 +225,7 @@ class StepRollouts(Request):
     task_method: ClassVar[str] = "step_rollouts"
 
     def __post_init__(self) -> None:
-        th = finite_array(self.thetas, "thetas")
+        th = _parameters(self.thetas, "thetas")
         if th.ndim != 3 or min(th.shape) < 1:
             raise ValueError(f"thetas must have shape (K, N, P), all >= 1, got shape {th.shape}")
         object.__setattr__(self, "thetas", th)
@@ -260,7 +277,7 @@ class NoisyRollouts(Request):
     task_method: ClassVar[str] = "rollouts"
 
     def __post_init__(self) -> None:
-        th = finite_array(self.theta, "theta")
+        th = _parameters(self.theta, "theta")
         if th.ndim != 1 or th.size < 1:
             raise ValueError(f"theta must have shape (P,), P >= 1, got shape {th.shape}")
         object.__setattr__(self, "theta", th)
@@ -302,7 +319,7 @@ class NoiselessCosts(Request):
     task_method: ClassVar[str] = "noiseless_cost"
 
     def __post_init__(self) -> None:
-        th = finite_array(self.thetas, "thetas")
+        th = _parameters(self.thetas, "thetas")
         if th.ndim != 2 or th.shape[0] < 1 or th.shape[1] < 1:
             raise ValueError(f"thetas must have shape (M, P), M, P >= 1, got shape {th.shape}")
         object.__setattr__(self, "thetas", th)

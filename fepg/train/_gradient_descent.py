@@ -225,8 +225,9 @@ class GradientDescent:
                 )
         else:
             # +inf is a trial the budget could not pay for (fepg.train.optimize): no better
-            answer = np.asarray(answer, dtype=float)
-            if np.isnan(answer).any() or (answer == -np.inf).any():
+            if not (isinstance(answer, np.ndarray) and answer.dtype == np.float64):
+                answer = np.asarray(answer, dtype=float)
+            if not (answer > -np.inf).all():  # NaN or -inf
                 raise ValueError("answer: noiseless costs must be numbers or +inf, got NaN or -inf")
             if answer.shape != (request.n_rollouts,):
                 raise ValueError(

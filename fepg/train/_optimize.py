@@ -194,10 +194,11 @@ def optimize(
     stopped, mean_cost, within = "budget", np.nan, False
     try:
         while True:
-            reason = method.stop()
-            if reason:
-                stopped = f"method: {reason}"
-                break
+            if not within:  # the method's own criterion, checked between updates
+                reason = method.stop()
+                if reason:
+                    stopped = f"method: {reason}"
+                    break
             request = method.ask()
             if type(request) not in asks:
                 raise TypeError(
