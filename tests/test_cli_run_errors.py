@@ -67,6 +67,17 @@ BAD = [
      "compare-unknown"),
     (lambda t: ["compare", "arm", "--rollouts", "5"], r"--rollouts does not apply to arm",
      "compare-unit"),
+    (lambda t: ["run", "via-point", "--out", ""], r"--out: expected a folder name, got ''",
+     "out-empty"),
+    (lambda t: ["compare", "via-point", "--out", ""], r"--out: expected a folder name, got ''",
+     "compare-out-empty"),
+    (lambda t: ["run", "via-point", "--method", "pibb", "--rollouts", "5"],
+     r"--rollouts 5 buys no update of pibb on via-point: one update needs 10 rollouts",
+     "below-one-update"),
+    (lambda t: ["run", "arm", "--method", "pibb", "--steps", "100"],
+     r"--steps 100 buys no update of pibb on arm: one update needs 5000 steps", "arm-episodes"),
+    (lambda t: ["run", "arm", "--steps", str(10**12)],
+     r"--steps 1000000000000: the run of pgsd on arm would keep about .* GiB", "arm-memory"),
 ]  # fmt: skip
 
 

@@ -1,13 +1,22 @@
-"""What every command shares: argument types, usage errors, atomic figure and JSON files."""
+"""What every command shares: argument types, usage errors, atomic figure and JSON files,
+the lock of an output folder and the clean-up of the temporaries a killed run left."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
+import os
+import re
+import shutil
+import signal
+import sys
 import tempfile
-from collections.abc import Callable
+import threading
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import NoReturn
 
@@ -16,9 +25,13 @@ import numpy as np
 from fepg.sde.files import atomic_file
 
 __all__ = [
+    "LOCK_NAME",
     "Parser",
     "UsageError",
     "count",
+    "folder_lock",
+    "machine_memory",
+    "remove_temporaries",
     "save_figure",
     "writable_folder",
     "write_csv",
@@ -80,6 +93,8 @@ def writable_folder(text: str) -> Path:
     -------
     Path
     """
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"expected a folder name, got {text!r}")
     path = Path(text)
     if path.exists() and not path.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r} exists and is not a folder")
@@ -156,3 +171,169 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
         writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
     with atomic_file(path) as fh:
         fh.write(text.getvalue().encode())
+
+
+LOCK_NAME = ".fepg-run.lock"
+"""The lock file of an output folder: the pid of the ``fepg run`` or ``fepg compare`` that
+writes in it."""
+
+_TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")
+"""The names :func:`fepg.sde.files.atomic_file` writes to (``.NAME.XXXXXXXX.tmp``)."""
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process of this id runs (on this machine)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
+
+
+def _owner(lock: Path) -> int | None:
+    """The pid a lock file holds; None when it holds none (after waiting a moment for an
+    owner that has made the file but not yet written its pid)."""
+    for _ in range(20):
+        try:
+            text = lock.read_text(encoding="ascii", errors="replace").strip()
+        except FileNotFoundError:
+            return None
+        if text.isdigit():
+            return int(text)
+        time.sleep(0.05)
+    return None
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path) -> Iterator[Path]:
+    """Hold ``folder``'s lock (:data:`LOCK_NAME`, holding this pid) while the block runs.
+
+    The file is made with ``O_CREAT | O_EXCL``; it is removed when the block ends, on an
+    error, on Ctrl-C and on SIGTERM too (a kill -9 leaves it: the next run takes it over,
+    its pid being gone, with a note on stderr).
+
+    Parameters
+    ----------
+    folder : Path
+        The output folder (``--out``), which exists.
+
+    Yields
+    ------
+    Path
+        The lock file.
+
+    Raises
+    ------
+    UsageError
+        Another live process holds the lock (named by folder and pid).
+    """
+    lock = folder / LOCK_NAME
+    for _ in range(5):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            pid = _owner(lock)
+            if pid is not None and _alive(pid):
+                raise UsageError(
+                    f"--out {folder}: the folder is in use by another fepg run (pid {pid}, "
+                    f"lock file {LOCK_NAME}); wait for it to end or give another --out"
+                ) from None
+            who = "names no process" if pid is None else f"names pid {pid}, which is not running"
+            print(f"fepg: note: taking over the stale lock {lock} (it {who})", file=sys.stderr)
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(lock)
+            continue
+        except OSError as exc:
+            raise UsageError(
+                f"--out {folder}: cannot make the lock {lock}: {exc.strerror}"
+            ) from None
+        with os.fdopen(fd, "w", encoding="ascii") as fh:
+            fh.write(f"{os.getpid()}\n")
+        break
+    else:
+        raise UsageError(f"--out {folder}: cannot take the lock {lock} (other runs keep taking it)")
+    restore = _exit_on_sigterm()
+    try:
+        yield lock
+    finally:
+        restore()
+        if _owner_now(lock) == os.getpid():
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(lock)
+
+
+def _owner_now(lock: Path) -> int | None:
+    """The pid in the lock file now (no waiting)."""
+    try:
+        text = lock.read_text(encoding="ascii", errors="replace").strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
+def _exit_on_sigterm() -> Callable[[], None]:
+    """Make SIGTERM end the process through the ``finally`` blocks (SystemExit 143) while
+    the lock is held, when this is the main thread and SIGTERM has its default action;
+    returns what puts the previous action back."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    if signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        return lambda: None
+
+    def terminate(signum, frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, terminate)
+    return lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def remove_temporaries(folder: Path) -> list[Path]:
+    """Remove the temporaries of :func:`fepg.sde.files.atomic_file` a killed run left.
+
+    Call it only with the folder's lock held (:func:`folder_lock`): no live writer of
+    fepg is then writing them.
+
+    Parameters
+    ----------
+    folder : Path
+
+    Returns
+    -------
+    list of Path
+        What was removed (a note on stderr names how many).
+    """
+    removed = []
+    for entry in sorted(folder.iterdir()):
+        if not _TEMPORARY.match(entry.name):
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+            removed.append(entry)
+    if removed:
+        print(
+            f"fepg: note: removed {len(removed)} temporary file(s) an interrupted run left in "
+            f"{folder}: {', '.join(p.name for p in removed[:5])}"
+            + (", ..." if len(removed) > 5 else ""),
+            file=sys.stderr,
+        )
+    return removed
+
+
+def machine_memory() -> int | None:
+    """The machine's physical memory in bytes, or None where the system does not say.
+
+    Returns
+    -------
+    int or None
+    """
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, OSError, ValueError):
+        return None

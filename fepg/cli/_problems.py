@@ -75,6 +75,17 @@ class Problem:
         ``outcome(result) -> Outcome``.
     checkpoint_every : int
         Steps between checkpoints of ``run_online``.
+    min_budget : int
+        The budget of one update, in the loop's unit: the rollouts of one request of the
+        method (read from its ``n_rollouts``; +1 for a line search's starting cost), H
+        steps for a receding-horizon learner, one trial for the jump.
+    min_about : str
+        What ``min_budget`` is made of, for the message refusing a smaller budget.
+    unit_bytes : int
+        The memory the run keeps per loop unit (its per-update or per-step records),
+        to refuse a budget whose run cannot fit in memory.
+    memory_about : str
+        What ``unit_bytes`` counts.
     """
 
     loop: str
@@ -86,10 +97,32 @@ class Problem:
     seed: int
     outcome: Callable[[Any], Outcome]
     checkpoint_every: int = 500
+    min_budget: int = 1
+    min_about: str = ""
+    unit_bytes: int = 0
+    memory_about: str = ""
+
+
+def _episodic_sizes(method: Any, n_params: int) -> dict:
+    """``min_budget`` and the memory per rollout of an ``optimize`` run, from the method's
+    attributes (nothing is asked, no random number drawn)."""
+    k = int(method.n_rollouts)
+    line_search = bool(getattr(getattr(method, "step", None), "uses_noiseless_cost", False))
+    about = f"{k} noisy rollouts + 1 for the line search's starting cost" if line_search else ""
+    # per update: θ (P) and the history's columns (~16 numbers), 8 bytes each
+    per_update = 8 * (n_params + 16)
+    return {
+        "min_budget": k + line_search,
+        "min_about": about,
+        "unit_bytes": -(-per_update // k),
+        "memory_about": f"θ ({n_params} numbers) and the records of every update",
+    }
 
 
 def _history(result: Any) -> dict:
-    return {k: v for k, v in result.history.items() if k != "seconds"}
+    """The per-update records (the per-step curves and wall times left out)."""
+    return {k: v for k, v in result.history.items()
+            if k != "seconds" and not k.startswith("step_")}  # fmt: skip
 
 
 def _used(history: dict, per: int = 1) -> int:
@@ -123,7 +156,8 @@ def _primitive(task_name: str, slug: str, recipe: Recipe, budget: int, seed: int
     make = FreeEnergy if slug == "free-energy" else LikelihoodRatio
     method = GradientDescent(make(**recipe.settings), theta0, n_rollouts=task.n_rollouts)
     return Problem("optimize", method, task, theta0, budget, 1, seed,
-                   partial(_primitive_outcome, task, theta0))  # fmt: skip
+                   partial(_primitive_outcome, task, theta0),
+                   **_episodic_sizes(method, theta0.size))  # fmt: skip
 
 
 def _family(task_name: str, recipe: Recipe, budget: int, seed: int) -> Problem:
@@ -144,9 +178,10 @@ def _family(task_name: str, recipe: Recipe, budget: int, seed: int) -> Problem:
     else:
         method = spec.make(theta0, setting, seed)
     per = EPISODE if name == "arm" else 1
+    sizes = _episodic_sizes(method, np.size(theta0))
     if name != "arm":
         return Problem("optimize", method, task, theta0, budget, 1, seed,
-                       partial(_primitive_outcome, task, theta0))  # fmt: skip
+                       partial(_primitive_outcome, task, theta0), **sizes)  # fmt: skip
 
     def outcome(result: Any) -> Outcome:
         history = _history(result)
@@ -162,7 +197,7 @@ def _family(task_name: str, recipe: Recipe, budget: int, seed: int) -> Problem:
             _used(history, per),
         )  # fmt: skip
 
-    return Problem("optimize", method, task, theta0, budget // per, per, seed, outcome)
+    return Problem("optimize", method, task, theta0, budget // per, per, seed, outcome, **sizes)
 
 
 def _lq(recipe: Recipe, budget: int, seed: int) -> Problem:
@@ -192,7 +227,8 @@ def _lq(recipe: Recipe, budget: int, seed: int) -> Problem:
             _used(history),
         )  # fmt: skip
 
-    return Problem("optimize", method, lq, theta0, budget, 1, seed, outcome)
+    return Problem("optimize", method, lq, theta0, budget, 1, seed, outcome,
+                   **_episodic_sizes(method, theta0.size))  # fmt: skip
 
 
 def _online(task_name: str, slug: str, recipe: Recipe, n_steps: int, seed: int) -> Problem:
@@ -206,24 +242,31 @@ def _online(task_name: str, slug: str, recipe: Recipe, n_steps: int, seed: int) 
 
     def outcome(result: Any) -> Outcome:
         history = _history(result)
-        history["cost"] = result.costs[history["step"].astype(int)]
-        history["tracking"] = result.tracking[history["step"].astype(int)]
+        history["cost"], history["tracking"] = result.costs, result.tracking
+        tracking = result.history["step_tracking"]  # (N,), per step
         lap = min(task.lap_steps, n_steps)
         before = task.rollout(task.theta0, n_steps, seed=seed)
         pd = task.step_costs(before.states, before.controls, tracking=True)
         edges = np.linspace(0, n_steps, max(1, n_steps // 100) + 1).astype(int)
-        y = np.array([result.tracking[a:b].mean() for a, b in itertools.pairwise(edges)])
+        y = np.array([tracking[a:b].mean() for a, b in itertools.pairwise(edges)])
         return Outcome(
             history, task.theta0, result.theta,
             "mean tracking cost eᵀQe per step, last lap (PD: same noise)",
-            float(pd[-lap:].mean()), float(result.tracking[-lap:].mean()),
+            float(pd[-lap:].mean()), float(tracking[-lap:].mean()),
             (edges[1:].astype(float), y, "steps (one trajectory)",
              "tracking cost eᵀQe, mean per 100 steps", True),
             partial(plot_tracking_laps, task, task.theta0, result.theta, n_steps=lap, seed=seed),
             n_steps,
         )  # fmt: skip
 
-    return Problem("run_online", learner, task, task.theta0, n_steps, 1, seed, outcome)
+    # per step the loop keeps the state, control, noise and θ of the step, the per-update θ
+    # and records, and the summary rolls out θ₀ over the same steps: ~(2n + 2dm + 4m + 16) × 8
+    n, (d, m) = np.size(task.start_state(None)), np.shape(task.theta0)
+    h = int(estimator.horizon)
+    kept = f"the state (n = {n}), control and θ ({d}×{m}) of each step"
+    return Problem("run_online", learner, task, task.theta0, n_steps, 1, seed, outcome,
+                   min_budget=h, min_about=f"H = {h} steps before the first update",
+                   unit_bytes=8 * (2 * n + 2 * d * m + 4 * m + 16), memory_about=kept)  # fmt: skip
 
 
 def _jump(recipe: Recipe, n_trials: int, seed: int) -> Problem:
@@ -250,8 +293,11 @@ def _jump(recipe: Recipe, n_trials: int, seed: int) -> Problem:
             n_trials,
         )  # fmt: skip
 
+    n, p = task.train_states.shape[1], np.size(task.theta0)
     return Problem("run_online", learner, task, task.theta0, n_trials, 1, seed + 100, outcome,
-                   checkpoint_every=100)  # fmt: skip
+                   checkpoint_every=100, min_budget=1, min_about="one trial",
+                   unit_bytes=8 * (n + 2 * p + 16),
+                   memory_about=f"the state (n = {n}) and θ ({p}) of every trial")  # fmt: skip
 
 
 def problem(task_name: str, slug: str, recipe: Recipe, budget: int, seed: int) -> Problem:

@@ -13,6 +13,12 @@ first run's): :func:`fepg.train.optimize` (and ``train``) write it after every u
 :class:`~fepg.train.JumpSignRule`), each after its last too; the resumed run's
 ``history.json`` is the uninterrupted run's. Every method resumes from its own state
 (cmaes rebuilds itself from its recorded populations and costs).
+
+Before anything runs, a budget that buys no update (below one request of the method, H
+steps of PGSD), one whose run cannot fit in the machine's memory and, with ``--resume``,
+one below what the checkpoint has used already are refused as usage errors. While it
+runs, ``fepg run`` holds DIR's lock (``.fepg-run.lock``, its pid): a second run on the
+same folder is refused; the temporaries of a run killed with -9 are removed first.
 """
 
 from __future__ import annotations
@@ -25,15 +31,20 @@ from typing import Any
 
 import numpy as np
 
-from fepg.sde.files import npz_path, write_npz
+from fepg.sde.files import write_npz
 
-from ._common import UsageError, save_figure, write_csv, write_json
+from ._common import (
+    folder_lock,
+    remove_temporaries,
+    save_figure,
+    write_csv,
+    write_json,
+)
 from ._problems import Outcome, Problem, problem
+from ._run_checks import CHECKPOINT, budget_of, check, check_budget, check_resume, resumable
 from ._tasks import RECIPES, Recipe
 
-__all__ = ["Outcome", "execute", "resumable", "run_command"]
-
-CHECKPOINT = "checkpoint.npz"
+__all__ = ["Outcome", "check", "check_budget", "execute", "resumable", "run_command"]
 
 
 class _Bar:
@@ -106,10 +117,7 @@ def execute(args: argparse.Namespace) -> tuple[Recipe, Outcome, int]:
         In the recipe's unit.
     """
     recipe = RECIPES[args.task][args.method]
-    budget = args.rollouts if recipe.unit in ("rollouts", "trials") else args.steps
-    if budget is None and recipe.unit == "steps" and args.rollouts is not None:
-        budget = args.rollouts * 500  # the arm's episodes
-    budget = recipe.budget if budget is None else budget
+    budget = budget_of(args, recipe)
     run = problem(args.task, args.method, recipe, budget, args.seed)
     checkpoint = args.out / CHECKPOINT
     if not args.resume and checkpoint.exists():
@@ -120,78 +128,6 @@ def execute(args: argparse.Namespace) -> tuple[Recipe, Outcome, int]:
     finally:
         bar.close()
     return recipe, run.outcome(result), budget
-
-
-def resumable(recipe: Recipe) -> bool:
-    """Whether ``--resume`` applies: the loop writes a checkpoint for this method.
-
-    Parameters
-    ----------
-    recipe : Recipe
-
-    Returns
-    -------
-    bool
-        True for the methods of the loops that checkpoint, which are all of them:
-        :func:`fepg.train.optimize` and :func:`fepg.train.run_online`.
-    """
-    return recipe.loop in ("train", "optimize", "online", "jump")
-
-
-def check(args: argparse.Namespace) -> None:
-    """Refuse arguments that parse but do not fit the task and method.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-
-    Raises
-    ------
-    UsageError
-        Naming the problem.
-    """
-    recipes = RECIPES[args.task]
-    if args.method is None:
-        args.method = next(iter(recipes))
-    if args.method not in recipes:
-        known = sorted({m for r in RECIPES.values() for m in r})
-        if args.method in known:
-            raise UsageError(
-                f"--method {args.method} does not apply to {args.task}; its "
-                f"methods: {', '.join(recipes)}"
-            )
-        raise UsageError(
-            f"--method: unknown method {args.method!r}; {args.task}'s methods: "
-            f"{', '.join(recipes)} (fepg list)"
-        )
-    recipe = recipes[args.method]
-    if recipe.unit == "steps" and recipe.loop == "online" and args.rollouts is not None:
-        raise UsageError(
-            f"--rollouts does not apply to {args.method} on {args.task}: it "
-            "learns online along one trajectory; give --steps N"
-        )
-    if recipe.unit != "steps" and args.steps is not None:
-        raise UsageError(
-            f"--steps does not apply to {args.method} on {args.task}: its budget "
-            f"counts {recipe.unit}; give --rollouts B"
-        )
-    if args.workers > 1 or args.scheduler:
-        raise UsageError(
-            f"--workers/--scheduler do not apply to one run of {args.method} on {args.task}: "
-            "its rollouts are one vectorised pass (or one serial trajectory), which gains "
-            "nothing from more processes; use them with fepg compare, which runs many at once"
-        )
-    if args.resume:
-        if not resumable(recipe):
-            raise UsageError(
-                f"--resume is not supported for {args.method} on {args.task}: its loop "
-                f"{recipe.loop!r} writes no checkpoint; rerun without --resume"
-            )
-        if not npz_path(args.out / CHECKPOINT).exists():
-            raise UsageError(
-                f"--resume: no checkpoint {args.out / CHECKPOINT} to continue "
-                "(run once without --resume first)"
-            )
 
 
 def run_command(args: argparse.Namespace) -> int:
@@ -206,14 +142,24 @@ def run_command(args: argparse.Namespace) -> int:
     int
         0.
     """
+    check(args)
+    check_budget(args)
+    # an --out given was made and checked by argparse; the default folder is made here,
+    # once the arguments are known to be good (a usage error writes nothing)
+    args.out.mkdir(parents=True, exist_ok=True)
+    with folder_lock(args.out):
+        remove_temporaries(args.out)  # left by a run killed with -9; no live owner now
+        if args.resume:
+            check_resume(args)
+        return _run_and_write(args)
+
+
+def _run_and_write(args: argparse.Namespace) -> int:
+    """Train, write the outputs, print the summary (with the folder's lock held)."""
     import matplotlib
 
     from fepg.plot import plot_metric_curve
 
-    check(args)
-    # an --out given was made and checked by argparse; the default folder is made here,
-    # once the arguments are known to be good (a usage error writes nothing)
-    args.out.mkdir(parents=True, exist_ok=True)
     tic = time.perf_counter()
     recipe, outcome, budget = execute(args)
     seconds = time.perf_counter() - tic

@@ -17,6 +17,7 @@ from ._noise import BLOCK_PATHS, Noise, SeedLike, concatenate, draw_noise, root_
 from ._paths import Paths
 from ._schemes import SCHEMES, StepInputs
 from ._simulate_inputs import (
+    check_memory,
     check_noise,
     check_save_at,
     check_x0,
@@ -217,6 +218,11 @@ def simulate(
         n_blocks = -(-k_total // BLOCK_PATHS)
         chunk_size = BLOCK_PATHS * max(1, min(_TASK_BLOCKS, n_blocks // 8))
 
+    # the memory the run keeps, before anything is allocated (m, q, p at least 1, 0, 0 here)
+    n_x = x0.shape[-1]
+    fresh_noise = record_noise and noise is None
+    check_memory(k_total, chunk_size, n_steps, save_idx.size, (n_x, 1, 0, 0), fresh_noise, False)
+
     # every callable once, on the whole first chunk (a fixed number of rows is caught here)
     strict = on_nonfinite == "raise"
     probe_x = initial_states(x0, 0, min(k_total, chunk_size))
@@ -227,6 +233,9 @@ def simulate(
             raise ValueError(f"policy returned NaN or inf at t = {grid[0]:.6g} (its first call)")
     dims = model.probe(grid[0], probe_x, probe_u, check_finite=strict)
     del probe_x, probe_u
+    stores_controls = policy is not None and save_idx.size == n_steps + 1
+    check_memory(k_total, chunk_size, n_steps, save_idx.size, (dims.n, dims.m, dims.q, dims.p),
+                 fresh_noise, stores_controls)  # fmt: skip
     if noise is not None:
         check_noise(noise, grid, dims, k_total, scheme_cls.needs_iterated_integrals, method)
     job = _Job(

@@ -3,13 +3,25 @@ and replayed noise, each refused with a message naming the argument."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import checks
 from ._noise import Noise
 
-__all__ = ["check_noise", "check_save_at", "check_x0", "initial_states", "resolve_n_paths"]
+__all__ = [
+    "check_memory",
+    "check_noise",
+    "check_save_at",
+    "check_x0",
+    "initial_states",
+    "machine_memory",
+    "resolve_n_paths",
+]
+
+_GIB = 2**30
 
 
 def check_x0(x0: ArrayLike) -> NDArray[np.float64]:
@@ -79,3 +91,54 @@ def check_noise(noise, grid, dims, k_total, needs_iterated, method) -> None:
             f"method {method!r} needs iterated integrals noise.I; record the noise with "
             f"method={method!r} or build Noise(..., I=...)"
         )
+
+
+def machine_memory() -> int | None:
+    """The machine's physical memory in bytes, or None where the system does not say."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def check_memory(
+    k_total: int,
+    chunk_size: int,
+    n_steps: int,
+    n_saved: int,
+    dims: tuple[int, int, int, int],
+    record_noise: bool,
+    stores_controls: bool,
+) -> None:
+    """Refuse a run whose arrays cannot fit in the machine's memory, before allocating any.
+
+    What is kept (K × S × n stored states; with ``record_noise`` the K × N × (m + q)
+    noise; with every state stored and a policy the K × N × p controls) plus one chunk's
+    working arrays (its noise, drawn whole, and a few states), 8 bytes a number; with
+    several chunks the stored states are gathered into one array at the end (twice).
+    ``dims`` is (n, m, q, p), lower bounds before the model is probed.
+    """
+    memory = machine_memory()
+    if memory is None:
+        return
+    n, m, q, p = dims
+    states = k_total * n_saved * n
+    noise = k_total * n_steps * (m + q) if record_noise else 0
+    controls = k_total * n_steps * p if stores_controls else 0
+    gathered = states if k_total > chunk_size else 0
+    chunk = min(chunk_size, k_total)
+    working = chunk * n_steps * (m + q) + 4 * chunk * n
+    need = 8 * (states + noise + controls + gathered + working)
+    if need <= memory:
+        return
+    parts = [f"{n_saved} stored point(s) × n = {n} per path"]
+    if noise:
+        parts.append(f"the noise of {n_steps} steps (record_noise=True)")
+    hint = "fewer paths" + (", fewer stored points (save_at='final')" if n_saved > 1 else "")
+    hint += ", record_noise=False" if noise else ""
+    raise ValueError(
+        f"n_paths = {k_total}: the run would need about {need / _GIB:.3g} GiB "
+        f"({', '.join(parts)}, 8 bytes a number), more than this machine's "
+        f"{memory / _GIB:.3g} GiB of memory; simulate {hint}, or sum what you need with "
+        "accumulate"
+    )

@@ -15,7 +15,9 @@ error type, :class:`FileFormatError`, whose message names the file.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
+import stat
 import tempfile
 import zipfile
 from collections.abc import Iterator
@@ -72,7 +74,9 @@ def atomic_file(file: str | PathLike) -> Iterator[BinaryIO]:
     Raises
     ------
     OSError
-        The folder does not exist or cannot be written (the message names ``file``).
+        The folder does not exist or cannot be written, or writing fails (a full disk,
+        an I/O error): the same type and errno, with a message that names ``file``
+        (``"<file>: No space left on device"``).
     """
     path = Path(file)
     try:
@@ -85,14 +89,29 @@ def atomic_file(file: str | PathLike) -> Iterator[BinaryIO]:
             fh.flush()
             os.fsync(fh.fileno())
         os.chmod(tmp, _FILE_MODE)  # mkstemp makes it private; give it the usual mode
-        try:
-            os.replace(tmp, path)
-        except OSError as exc:
-            raise OSError(exc.errno, f"cannot write {path}: {exc.strerror}") from None
+        os.replace(tmp, path)
+    except OSError as exc:  # a full disk, a quota, an I/O error: say which file
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise _naming(exc, path) from exc
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _naming(exc: OSError, path: Path) -> OSError:
+    """``exc`` again, of its type and errno, with a message that names ``path``."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if str(path) in reason:
+        return exc  # it names the file already
+    try:
+        named = type(exc)(exc.errno, f"{path}: {reason}")
+    except Exception:  # a subclass with another constructor
+        named = OSError(exc.errno, f"{path}: {reason}")
+    if exc.errno is None:
+        named = type(named)(f"{path}: {reason}")
+    return named
 
 
 def _umask_mode() -> int:
@@ -171,16 +190,18 @@ def read_npz(
     FileNotFoundError
         No such file.
     FileFormatError
-        The file is not a zip archive (truncated, corrupted, text, another format), an
-        entry cannot be read, it has no fepg tag, or it is of another kind or version.
+        Not a regular file (a folder, a FIFO, a device), not a zip archive (truncated,
+        corrupted, text, another format), an entry whose header cannot be read or whose
+        data the file cannot hold (checked before any data is read), an entry that cannot
+        be read, no fepg tag, or another kind or version.
     """
     path = npz_path(file)
-    if not path.exists():
-        raise FileNotFoundError(f"no file {path}")
+    _check_regular_file(path)
     if not zipfile.is_zipfile(path):
         raise FileFormatError(
             f"{path} is not an .npz archive (truncated, corrupted or another format)"
         )
+    _check_npz_headers(path)
     try:
         with np.load(path, allow_pickle=False) as data:
             entries = {name: data[name] for name in data.files}
@@ -195,3 +216,119 @@ def read_npz(
     if str(tag) != _tag(kind):
         raise FileFormatError(f"{path} holds {str(tag)!r}; expected {_tag(kind)!r}")
     return entries
+
+
+_MAX_DEFLATE_RATIO = 1100
+"""Deflate cannot shrink data by more than about 1032 times: a member that claims more is
+not what it says (a zip bomb, or a damaged directory)."""
+
+
+def _check_regular_file(path: Path) -> os.stat_result:
+    """Refuse what is not a regular file before it is opened (a FIFO would block forever).
+
+    Parameters
+    ----------
+    path : Path
+        The file (a symbolic link is followed: it must lead to a regular file).
+
+    Returns
+    -------
+    os.stat_result
+
+    Raises
+    ------
+    FileNotFoundError
+        No such file (or a link to nothing).
+    FileFormatError
+        A folder, a FIFO, a socket or a device.
+    """
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no file {path}") from None
+    except OSError as exc:
+        raise FileFormatError(f"{path} cannot be read: {exc.strerror}") from None
+    if not stat.S_ISREG(info.st_mode):
+        what = (
+            "a folder" if stat.S_ISDIR(info.st_mode)
+            else "a FIFO" if stat.S_ISFIFO(info.st_mode)
+            else "a socket" if stat.S_ISSOCK(info.st_mode)
+            else "a device or other special file"
+        )  # fmt: skip
+        raise FileFormatError(f"{path} is {what}, not a regular file")
+    return info
+
+
+def _npz_headers(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """The shape and dtype of every ``.npy`` member of an archive, read from the headers only.
+
+    No member's data is read: a header whose data would not fit in the member (or in the
+    file) is refused before anything is allocated.
+
+    Parameters
+    ----------
+    path : Path
+        A zip archive.
+
+    Returns
+    -------
+    dict of str to (shape, dtype)
+        Per entry name (the member's name without ``.npy``; members of other names, which
+        :func:`numpy.load` reads as bytes, are only checked for their size).
+
+    Raises
+    ------
+    FileFormatError
+        A member larger than the file can hold, a header that cannot be read, an object
+        dtype, or a shape whose data is larger than what the member and the file hold.
+    """
+    disk = os.stat(path).st_size
+    out: dict[str, tuple[tuple[int, ...], np.dtype]] = {}
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for info in archive.infolist():
+                name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+                where = f"{path}: entry {name!r}"
+                if (
+                    info.compress_size > disk
+                    or (
+                        info.compress_type != zipfile.ZIP_STORED
+                        and info.file_size > _MAX_DEFLATE_RATIO * info.compress_size + 4096
+                    )
+                    or (info.compress_type == zipfile.ZIP_STORED and info.file_size > disk)
+                ):
+                    raise FileFormatError(
+                        f"{where} claims {info.file_size} bytes, more than the file of {disk} "
+                        "bytes can hold"
+                    )
+                if info.is_dir() or not info.filename.endswith(".npy"):
+                    continue  # read as bytes (at most the size checked above), not an array
+                with archive.open(info) as fh:
+                    try:
+                        version = np.lib.format.read_magic(fh)
+                        if version == (1, 0):
+                            shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                        elif version == (2, 0):
+                            shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+                        else:
+                            raise ValueError(f"an .npy format version {version} not read here")
+                        header = fh.tell()
+                    except (ValueError, EOFError, OSError, SyntaxError, TypeError) as exc:
+                        raise FileFormatError(f"{where} has no readable header: {exc}") from None
+                if dtype.hasobject:
+                    raise FileFormatError(f"{where} holds Python objects (it needs pickle)")
+                size = math.prod(shape) * dtype.itemsize
+                if size > info.file_size - header:
+                    raise FileFormatError(
+                        f"{where} has shape {shape} and dtype {dtype}: {size} bytes, more than "
+                        f"its {max(info.file_size - header, 0)} bytes in the file"
+                    )
+                out[name] = (tuple(shape), dtype)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, NotImplementedError, OSError) as exc:
+        raise FileFormatError(f"{path} cannot be read: {exc}") from None
+    return out
+
+
+def _check_npz_headers(path: Path) -> None:
+    """:func:`_npz_headers`, for its checks only."""
+    _npz_headers(path)
