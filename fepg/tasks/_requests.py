@@ -27,6 +27,7 @@ naming the task's method and what it returned, so a method never sees a malforme
 from __future__ import annotations
 
 import inspect
+import math
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -335,9 +336,10 @@ class NoiselessCosts(Request):
         return self.thetas
 
     def _answer(self, task, method, seed, options):
-        where = f"{type(task).__name__}.noiseless_cost"
         out = [method(theta) for theta in self.thetas]
-        return _costs_array(out, (self.n_rollouts,), where)
+        if all(type(v) is float and math.isfinite(v) for v in out):  # the common case
+            return np.array(out)
+        return _costs_array(out, (self.n_rollouts,), f"{type(task).__name__}.noiseless_cost")
 
 
 REQUEST_TYPES: tuple[type[Request], ...] = (
