@@ -194,3 +194,54 @@ def test_a_disk_full_while_writing_an_archive_names_it(tmp_path, monkeypatch):
     monkeypatch.setattr(fepg_files.np, "savez", savez)
     with pytest.raises(OSError, match=rf"{re.escape(str(tmp_path / 'theta.npz'))}: No space"):
         fepg_files.write_npz(tmp_path / "theta", {"theta": fepg_files.np.zeros(3)}, kind="theta")
+
+
+# -- the library: two runs on one checkpoint ----------------------------------------------
+
+
+def _lq_run(path, budget=40):
+    from fepg.tasks import linear_quadratic_task
+    from fepg.train import PIBB, optimize
+
+    return optimize(PIBB([0.0], 1.0, n_rollouts=10, seed=1), linear_quadratic_task(),
+                    max_rollouts=budget, seed=3, checkpoint=path)  # fmt: skip
+
+
+def test_a_second_run_on_a_checkpoint_a_live_run_holds_is_refused(tmp_path):
+    import subprocess
+    import sys
+
+    from fepg.tasks import arm_tracking
+    from fepg.train import RecedingHorizon, run_online
+
+    path = tmp_path / "c.npz"
+    owner = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / "c.npz.lock").write_text(f"{owner.pid}\n")
+        with pytest.raises(
+            RuntimeError, match=rf"checkpoint .*c\.npz: in use by another run \(pid {owner.pid}"
+        ):
+            _lq_run(path)
+        task = arm_tracking()
+        with pytest.raises(RuntimeError, match=r"in use by another run"):
+            run_online(RecedingHorizon(task.signed_derivative(), step_size=0.4), task,
+                       task.theta0, n_steps=20, seed=0, checkpoint=path)  # fmt: skip
+        assert not path.exists()  # nothing was written
+    finally:
+        owner.kill()
+        owner.wait()
+
+
+def test_a_stale_checkpoint_lock_is_taken_over_and_released(tmp_path):
+    import subprocess
+    import sys
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    path = tmp_path / "c.npz"
+    (tmp_path / "c.npz.lock").write_text(f"{gone.pid}\n")
+    result = _lq_run(path)
+    assert result.n_updates == 4 and path.exists()
+    assert not (tmp_path / "c.npz.lock").exists()  # released when the run ended
+    again = _lq_run(path, budget=60)  # and the next run takes it again
+    assert again.n_updates == 6

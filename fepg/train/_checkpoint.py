@@ -17,8 +17,11 @@ different lengths, decreasing counts, counters that are not the history's).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
+from collections.abc import Iterator
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -32,8 +35,10 @@ from fepg.sde.files import FileFormatError, npz_path, read_npz, write_npz
 __all__ = [
     "ConfigurationError",
     "checkpoint_file",
+    "checkpoint_lock",
     "config_difference",
     "history_columns",
+    "holds_lock",
     "read_checkpoint",
     "restore_generator",
     "seed_key",
@@ -568,3 +573,93 @@ def _check_counters(counters: dict, records: dict[str, NDArray[np.float64]]) -> 
                 f"counters['steps'] is {steps}, fewer than the last record of history/steps "
                 f"({records['steps'][-1]:g})"
             )
+
+
+_HELD: set[Path] = set()  # the checkpoint locks this process holds
+
+
+def holds_lock(path: str | PathLike) -> bool:
+    """Whether this process holds ``path``'s :func:`checkpoint_lock` now.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The checkpoint.
+
+    Returns
+    -------
+    bool
+    """
+    return npz_path(path).resolve() in _HELD
+
+
+@contextlib.contextmanager
+def checkpoint_lock(path: str | PathLike) -> Iterator[Path]:
+    """Hold ``<checkpoint>.lock`` (this process's pid) while a run writes the checkpoint.
+
+    Two runs on one checkpoint would interleave their writes and one run's results would be
+    lost: the second is refused while the first is alive. A lock whose pid is not running
+    (a run killed with -9) is stale and taken over.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The checkpoint (``.npz`` appended when missing).
+
+    Yields
+    ------
+    Path
+        The lock file.
+
+    Raises
+    ------
+    RuntimeError
+        Another live process holds the lock (its pid named).
+    """
+    file = npz_path(path)
+    lock = file.with_name(file.name + ".lock")
+    for _ in range(5):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            pid = _lock_owner(lock)
+            if pid is not None and pid != os.getpid() and _alive(pid):
+                raise RuntimeError(
+                    f"checkpoint {file}: in use by another run (pid {pid}, lock file "
+                    f"{lock.name}); wait for it to end or give another checkpoint"
+                ) from None
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(lock)  # stale (or this process's own, left by an interrupt)
+            continue
+        with os.fdopen(fd, "w", encoding="ascii") as fh:
+            fh.write(f"{os.getpid()}\n")
+        break
+    else:
+        raise RuntimeError(f"checkpoint {file}: cannot take the lock {lock.name}")
+    key = file.resolve()
+    _HELD.add(key)
+    try:
+        yield lock
+    finally:
+        _HELD.discard(key)
+        if _lock_owner(lock) == os.getpid():
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(lock)
+
+
+def _lock_owner(lock: Path) -> int | None:
+    try:
+        text = lock.read_text(encoding="ascii", errors="replace").strip()
+    except OSError:
+        return None
+    return int(text) if text.isdigit() else None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -42,6 +42,8 @@ from fepg.sde.files import FileFormatError
 from ._checkpoint import (
     ConfigurationError,
     checkpoint_file,
+    checkpoint_lock,
+    holds_lock,
     load_run,
     restore_generator,
     save_run,
@@ -136,7 +138,8 @@ def run_online(
         θ so far, the history and the generator's state (JSON, no pickle). A resumed run
         gives the uninterrupted run's numbers bit for bit (but the wall times), also when
         resumed with a larger ``n_steps``. A checkpoint of another configuration (the
-        learner's repr, the task, θ₀, the seed) is refused with the differences named,
+        learner's repr, the task, θ₀, the seed) is refused with the differences named, a
+        checkpoint that a live run holds (``<file>.lock``) with a RuntimeError,
         one of more than ``n_steps`` steps too. Refused for a learner without
         ``state()`` and ``load_state(state)``.
     checkpoint_every : int
@@ -180,6 +183,11 @@ def run_online(
                 f"{' and no '.join(missing)}); run it without a checkpoint"
             )
         file = checkpoint_file(checkpoint, seed, generator=False)
+        if not holds_lock(file):  # run again inside the checkpoint's lock
+            with checkpoint_lock(file):
+                return run_online(learner, task, theta0, n_steps=n_steps, seed=seed,
+                                  callback=callback, checkpoint=file, checkpoint_every=every,
+                                  progress=progress)  # fmt: skip
     rng = np.random.default_rng(check_seed(seed))
     learner.begin(task, theta0, n_steps, rng)
     history = History(*learner.fields)

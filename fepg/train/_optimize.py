@@ -31,7 +31,14 @@ from fepg.sde.executors import check_executor, progress_flag
 from fepg.sde.files import FileFormatError
 from fepg.tasks import NoiselessCosts, Request, StepCosts, answered_requests
 
-from ._checkpoint import checkpoint_file, load_run, save_run, seed_key
+from ._checkpoint import (
+    checkpoint_file,
+    checkpoint_lock,
+    holds_lock,
+    load_run,
+    save_run,
+    seed_key,
+)
 from ._method import Method
 from ._result import DivergedError, History, LearningResult
 
@@ -86,8 +93,10 @@ def optimize(
         resumed from if it exists: the method's ``state()`` (arrays and JSON-able values,
         no pickle), the thetas, the history and the counters. A resumed run gives the
         uninterrupted run's thetas and history (but the wall times). Needs a fixed
-        ``seed``; a checkpoint of another configuration (the method's repr and starting
-        state, the task, the seed, ``monitor``) is refused with the differences named.
+        ``seed``. A second run on a checkpoint that a live run holds (``<file>.lock``) is
+        refused (RuntimeError); a checkpoint of another configuration (the method's repr
+        and starting state, the task, the seed, ``monitor``) is refused with the
+        differences named.
     progress : bool or None
         Show a progress bar (tqdm, on standard error) over the rollout budget; None
         (default): only when standard error is a terminal.
@@ -160,6 +169,11 @@ def optimize(
     config = None
     if checkpoint is not None:
         checkpoint = checkpoint_file(checkpoint, seed)
+        if not holds_lock(checkpoint):  # run again inside the checkpoint's lock
+            with checkpoint_lock(checkpoint):
+                return optimize(method, task, max_rollouts=budget, seed=seed, callback=callback,
+                                checkpoint=checkpoint, progress=progress, executor=executor,
+                                monitor=monitor)  # fmt: skip
         config = _config(method, task, seed, monitor)
     bar = None
     if progress_flag(progress):
