@@ -15,14 +15,13 @@ import signal
 import sys
 import tempfile
 import threading
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import NoReturn
 
 import numpy as np
 
-from fepg.sde.files import atomic_file
+from fepg.sde.files import LockHeldError, atomic_file, pid_lock
 
 __all__ = [
     "LOCK_NAME",
@@ -181,33 +180,6 @@ _TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp$")
 """The names :func:`fepg.sde.files.atomic_file` writes to (``.NAME.XXXXXXXX.tmp``)."""
 
 
-def _alive(pid: int) -> bool:
-    """Whether a process of this id runs (on this machine)."""
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True  # another user's process
-    return True
-
-
-def _owner(lock: Path) -> int | None:
-    """The pid a lock file holds; None when it holds none (after waiting a moment for an
-    owner that has made the file but not yet written its pid)."""
-    for _ in range(20):
-        try:
-            text = lock.read_text(encoding="ascii", errors="replace").strip()
-        except FileNotFoundError:
-            return None
-        if text.isdigit():
-            return int(text)
-        time.sleep(0.05)
-    return None
-
-
 @contextlib.contextmanager
 def folder_lock(folder: Path) -> Iterator[Path]:
     """Hold ``folder``'s lock (:data:`LOCK_NAME`, holding this pid) while the block runs.
@@ -232,47 +204,23 @@ def folder_lock(folder: Path) -> Iterator[Path]:
         Another live process holds the lock (named by folder and pid).
     """
     lock = folder / LOCK_NAME
-    for _ in range(5):
+
+    def note(path: Path, pid: int | None) -> None:
+        who = "names no process" if pid is None else f"names pid {pid}, which is not running"
+        print(f"fepg: note: taking over the stale lock {path} (it {who})", file=sys.stderr)
+
+    with contextlib.ExitStack() as stack:
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            pid = _owner(lock)
-            if pid is not None and _alive(pid):
-                raise UsageError(
-                    f"--out {folder}: the folder is in use by another fepg run (pid {pid}, "
-                    f"lock file {LOCK_NAME}); wait for it to end or give another --out"
-                ) from None
-            who = "names no process" if pid is None else f"names pid {pid}, which is not running"
-            print(f"fepg: note: taking over the stale lock {lock} (it {who})", file=sys.stderr)
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(lock)
-            continue
-        except OSError as exc:
+            stack.enter_context(pid_lock(lock, on_stale=note))
+        except LockHeldError as exc:
             raise UsageError(
-                f"--out {folder}: cannot make the lock {lock}: {exc.strerror}"
+                f"--out {folder}: the folder is in use by another fepg run (pid {exc.pid}, "
+                f"lock file {LOCK_NAME}); wait for it to end or give another --out"
             ) from None
-        with os.fdopen(fd, "w", encoding="ascii") as fh:
-            fh.write(f"{os.getpid()}\n")
-        break
-    else:
-        raise UsageError(f"--out {folder}: cannot take the lock {lock} (other runs keep taking it)")
-    restore = _exit_on_sigterm()
-    try:
+        except OSError as exc:
+            raise UsageError(f"--out {folder}: cannot make the lock: {exc}") from None
+        stack.callback(_exit_on_sigterm())  # put SIGTERM's action back before unlocking
         yield lock
-    finally:
-        restore()
-        if _owner_now(lock) == os.getpid():
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(lock)
-
-
-def _owner_now(lock: Path) -> int | None:
-    """The pid in the lock file now (no waiting)."""
-    try:
-        text = lock.read_text(encoding="ascii", errors="replace").strip()
-    except OSError:
-        return None
-    return int(text) if text.isdigit() else None
 
 
 def _exit_on_sigterm() -> Callable[[], None]:

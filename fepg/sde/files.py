@@ -19,15 +19,25 @@ import math
 import os
 import stat
 import tempfile
+import time
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from os import PathLike
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 
-__all__ = ["FORMAT_VERSION", "FileFormatError", "atomic_file", "npz_path", "read_npz", "write_npz"]
+__all__ = [
+    "FORMAT_VERSION",
+    "FileFormatError",
+    "LockHeldError",
+    "atomic_file",
+    "npz_path",
+    "pid_lock",
+    "read_npz",
+    "write_npz",
+]
 
 FORMAT_VERSION = 1
 """Version of the archive layout written by this fepg."""
@@ -332,3 +342,104 @@ def _npz_headers(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
 def _check_npz_headers(path: Path) -> None:
     """:func:`_npz_headers`, for its checks only."""
     _npz_headers(path)
+
+
+class LockHeldError(RuntimeError):
+    """A lock file of :func:`pid_lock` held by another live process.
+
+    Parameters
+    ----------
+    lock : Path
+        The lock file.
+    pid : int
+        Its owner's process id.
+    """
+
+    def __init__(self, lock: Path, pid: int) -> None:
+        super().__init__(f"{lock} is held by the running process {pid}")
+        self.lock, self.pid = lock, pid
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process of this id runs (on this machine)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's process
+    return True
+
+
+def _lock_owner(lock: Path, wait: bool) -> int | None:
+    """The pid a lock file holds; None when none (``wait``: a moment for an owner that has
+    made the file but not yet written its pid)."""
+    for _ in range(20 if wait else 1):
+        try:
+            text = lock.read_text(encoding="ascii", errors="replace").strip()
+        except OSError:
+            return None
+        if text.isdigit():
+            return int(text)
+        if wait:
+            time.sleep(0.05)
+    return None
+
+
+@contextlib.contextmanager
+def pid_lock(
+    lock: str | PathLike, on_stale: Callable[[Path, int | None], None] | None = None
+) -> Iterator[Path]:
+    """Hold a lock file with this process's pid while the block runs.
+
+    The file is made with ``O_CREAT | O_EXCL`` and removed when the block ends (also on
+    an error). A lock whose pid is not running (its owner was killed with -9) is stale:
+    it is taken over, after ``on_stale(lock, pid)`` when given.
+
+    Parameters
+    ----------
+    lock : str or path-like
+        The lock file (its folder exists).
+    on_stale : callable, optional
+        Told of a stale lock before it is taken over.
+
+    Yields
+    ------
+    Path
+        The lock file.
+
+    Raises
+    ------
+    LockHeldError
+        Another live process holds the lock.
+    OSError
+        The lock file cannot be made (naming it).
+    """
+    path = Path(lock)
+    for _ in range(5):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            pid = _lock_owner(path, wait=True)
+            if pid is not None and pid != os.getpid() and _alive(pid):
+                raise LockHeldError(path, pid) from None
+            if on_stale is not None:
+                on_stale(path, pid)
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)
+            continue
+        except OSError as exc:
+            raise type(exc)(exc.errno, f"{path}: {exc.strerror}") from None
+        with os.fdopen(fd, "w", encoding="ascii") as fh:
+            fh.write(f"{os.getpid()}\n")
+        break
+    else:
+        raise OSError(f"{path}: cannot take the lock (other processes keep taking it)")
+    try:
+        yield path
+    finally:
+        if _lock_owner(path, wait=False) == os.getpid():
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import os
 from collections.abc import Iterator
 from os import PathLike
 from pathlib import Path
@@ -30,7 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fepg.sde import SeedLike, root_seed
-from fepg.sde.files import FileFormatError, npz_path, read_npz, write_npz
+from fepg.sde.files import FileFormatError, LockHeldError, npz_path, pid_lock, read_npz, write_npz
 
 __all__ = [
     "ConfigurationError",
@@ -617,49 +616,16 @@ def checkpoint_lock(path: str | PathLike) -> Iterator[Path]:
         Another live process holds the lock (its pid named).
     """
     file = npz_path(path)
-    lock = file.with_name(file.name + ".lock")
-    for _ in range(5):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            pid = _lock_owner(lock)
-            if pid is not None and pid != os.getpid() and _alive(pid):
-                raise RuntimeError(
-                    f"checkpoint {file}: in use by another run (pid {pid}, lock file "
-                    f"{lock.name}); wait for it to end or give another checkpoint"
-                ) from None
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(lock)  # stale (or this process's own, left by an interrupt)
-            continue
-        with os.fdopen(fd, "w", encoding="ascii") as fh:
-            fh.write(f"{os.getpid()}\n")
-        break
-    else:
-        raise RuntimeError(f"checkpoint {file}: cannot take the lock {lock.name}")
     key = file.resolve()
-    _HELD.add(key)
     try:
-        yield lock
-    finally:
-        _HELD.discard(key)
-        if _lock_owner(lock) == os.getpid():
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(lock)
-
-
-def _lock_owner(lock: Path) -> int | None:
-    try:
-        text = lock.read_text(encoding="ascii", errors="replace").strip()
-    except OSError:
-        return None
-    return int(text) if text.isdigit() else None
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+        with pid_lock(file.with_name(file.name + ".lock")) as lock:
+            _HELD.add(key)
+            try:
+                yield lock
+            finally:
+                _HELD.discard(key)
+    except LockHeldError as exc:
+        raise RuntimeError(
+            f"checkpoint {file}: in use by another run (pid {exc.pid}, lock file "
+            f"{exc.lock.name}); wait for it to end or give another checkpoint"
+        ) from None
