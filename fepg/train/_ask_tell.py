@@ -161,7 +161,7 @@ class GaussianSearch(MethodBase):
     theta0 : array_like, shape (P,)
         μ₀.
     exploration : float or array_like, shape (P,)
-        Σ₀ = diag(std0²), every entry > 0.
+        Σ₀ = diag(exploration²), every entry > 0.
     n_rollouts : int
         K >= 2 samples per ask.
     covariance : {"diagonal", "full"}

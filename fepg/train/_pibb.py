@@ -87,7 +87,7 @@ class PIBB(GaussianSearch):
     theta0 : array_like, shape (P,)
         μ₀, the start.
     exploration : float or array_like, shape (P,)
-        Σ₀ = diag(std0²), every entry > 0.
+        Σ₀ = diag(exploration²), every entry > 0.
     n_rollouts : int
         K >= 2 samples (rollouts) per update; default 10.
     eliteness : float
