@@ -156,8 +156,33 @@ def _costs_array(out: Any, expected: tuple[int, ...], where: str) -> NDArray[np.
     return a
 
 
+class _ParameterRows(Request):
+    """What :class:`ParameterRollouts` and :class:`NoiselessCosts` share: ``thetas``
+    (rows, P), one answer per row."""
+
+    thetas: NDArray[np.float64]
+    _rows: ClassVar[str] = "K"
+
+    def __post_init__(self) -> None:
+        th = _parameters(self.thetas, "thetas")
+        if th.ndim != 2 or th.shape[0] < 1 or th.shape[1] < 1:
+            r = self._rows
+            raise ValueError(f"thetas must have shape ({r}, P), {r}, P >= 1, got shape {th.shape}")
+        object.__setattr__(self, "thetas", th)
+
+    @property
+    def n_rollouts(self) -> int:  # type: ignore[override]
+        """The rows: one rollout each."""
+        return int(self.thetas.shape[0])
+
+    @property
+    def parameters(self) -> NDArray[np.float64]:
+        """``thetas`` (rows, P)."""
+        return self.thetas
+
+
 @dataclass(frozen=True, eq=False)
-class ParameterRollouts(Request):
+class ParameterRollouts(_ParameterRows):
     """K parameter vectors, one rollout each: the parameter-space methods' request.
 
     Attributes
@@ -168,22 +193,6 @@ class ParameterRollouts(Request):
 
     thetas: NDArray[np.float64]
     task_method: ClassVar[str] = "costs"
-
-    def __post_init__(self) -> None:
-        th = _parameters(self.thetas, "thetas")
-        if th.ndim != 2 or th.shape[0] < 1 or th.shape[1] < 1:
-            raise ValueError(f"thetas must have shape (K, P), K, P >= 1, got shape {th.shape}")
-        object.__setattr__(self, "thetas", th)
-
-    @property
-    def n_rollouts(self) -> int:  # type: ignore[override]
-        """K."""
-        return int(self.thetas.shape[0])
-
-    @property
-    def parameters(self) -> NDArray[np.float64]:
-        """``thetas`` (K, P)."""
-        return self.thetas
 
     def _answer(self, task, method, seed, options):
         out = method(self.thetas, seed, **options)
@@ -306,7 +315,7 @@ class NoisyRollouts(Request):
 
 
 @dataclass(frozen=True, eq=False)
-class NoiselessCosts(Request):
+class NoiselessCosts(_ParameterRows):
     """The noiseless cost of M parameter vectors (a line search's trials), each counted.
 
     Attributes
@@ -318,22 +327,7 @@ class NoiselessCosts(Request):
     thetas: NDArray[np.float64]
     noisy: ClassVar[bool] = False
     task_method: ClassVar[str] = "noiseless_cost"
-
-    def __post_init__(self) -> None:
-        th = _parameters(self.thetas, "thetas")
-        if th.ndim != 2 or th.shape[0] < 1 or th.shape[1] < 1:
-            raise ValueError(f"thetas must have shape (M, P), M, P >= 1, got shape {th.shape}")
-        object.__setattr__(self, "thetas", th)
-
-    @property
-    def n_rollouts(self) -> int:  # type: ignore[override]
-        """M."""
-        return int(self.thetas.shape[0])
-
-    @property
-    def parameters(self) -> NDArray[np.float64]:
-        """``thetas`` (M, P)."""
-        return self.thetas
+    _rows: ClassVar[str] = "M"
 
     def _answer(self, task, method, seed, options):
         out = [method(theta) for theta in self.thetas]

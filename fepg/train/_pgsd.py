@@ -107,6 +107,15 @@ def _check(estimator, task, theta0):
     return task.check_theta(theta0, "theta0")
 
 
+def _window_estimator(estimator: object) -> SignedDerivative | ModelGradient:
+    """The estimator of a PGSD learner, checked: a SignedDerivative or ModelGradient."""
+    if not isinstance(estimator, (SignedDerivative, ModelGradient)):
+        raise TypeError(
+            f"estimator must be a SignedDerivative or ModelGradient, got {type(estimator).__name__}"
+        )
+    return estimator
+
+
 class RecedingHorizon:
     """PGSD (or the true gradient) along one ongoing trajectory, updating at every step.
 
@@ -148,12 +157,7 @@ class RecedingHorizon:
         exploration: float = 0.0,
         s0: ArrayLike | None = None,
     ) -> None:
-        if not isinstance(estimator, (SignedDerivative, ModelGradient)):
-            raise TypeError(
-                "estimator must be a SignedDerivative or ModelGradient, got "
-                f"{type(estimator).__name__}"
-            )
-        self.estimator = estimator
+        self.estimator = _window_estimator(estimator)
         self.step_size = nonnegative(step_size, "step_size")
         self.exploration = nonnegative(exploration, "exploration")
         self.s0 = None if s0 is None else np.array(s0, dtype=float)
@@ -360,12 +364,7 @@ class EpisodeGradient:
         exploration: float = 0.0,
         s0: ArrayLike | None = None,
     ) -> None:
-        if not isinstance(estimator, (SignedDerivative, ModelGradient)):
-            raise TypeError(
-                "estimator must be a SignedDerivative or ModelGradient, got "
-                f"{type(estimator).__name__}"
-            )
-        self.estimator = estimator
+        self.estimator = _window_estimator(estimator)
         self.step_size = nonnegative(step_size, "step_size")
         self.episode_steps = count(episode_steps, "episode_steps")
         self.exploration = nonnegative(exploration, "exploration")
