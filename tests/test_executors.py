@@ -288,6 +288,13 @@ class WithoutExecutor:
         return getattr(self.task, name)
 
 
+class NoCoupling:
+    """A coupling term adding nothing: the filter is off, the dynamics are the same."""
+
+    def acceleration(self, y, yd):
+        return np.zeros_like(y)
+
+
 def test_training_gives_the_same_bits_serially_on_a_pool_and_on_dask(pool, client):
     from fepg.gradients import FreeEnergy
     from fepg.tasks import via_point_task
@@ -295,8 +302,7 @@ def test_training_gives_the_same_bits_serially_on_a_pool_and_on_dask(pool, clien
 
     filtered = via_point_task()  # K = 10 by the primitive's linear filter: computed here
     stepwise = via_point_task(dt=0.02, n_rollouts=2 * BLOCK_PATHS + 10)  # 3 blocks, step by step
-    linear_drift = stepwise.primitive.drift
-    stepwise.primitive.drift = lambda t, x: linear_drift(t, x)  # same dynamics, no filter
+    stepwise.primitive.coupling = NoCoupling()  # same dynamics, simulated step by step
     assert filtered.primitive.why_not_filter() == "" and stepwise.primitive.why_not_filter()
     theta0 = np.zeros(stepwise.primitive.n_params)
     # a fixed step evaluates no noiseless cost: 2 updates are 2 K rollouts

@@ -38,7 +38,7 @@ def test_the_batched_rollout_is_k_single_rollouts(primitive):
     for theta in thetas:
         primitive.set_params(theta)
         single.append(primitive.deterministic_states(t))
-    assert batch.shape == (7, t.size, primitive.n_state)
+    assert batch.shape == (7, t.size, primitive.n_states)
     np.testing.assert_allclose(batch, np.array(single), rtol=0, atol=1e-12)
 
 

@@ -683,7 +683,7 @@ def test_G_is_the_derivative_of_the_drift(which):
     states = np.array([fixed_state(prim) for _ in range(5)])
     states += rng.normal(0, 0.3, states.shape)
     g = prim.G(states)
-    n, p = prim.n_state, prim.n_params
+    n, p = prim.n_states, prim.n_params
     assert g.shape == (5, n, p)
     fd = np.empty_like(g)
     for j in range(p):
@@ -827,7 +827,7 @@ def test_reset_after_amplitude_change_starts_on_the_cycle():
 def test_reset_layout():
     pa = PointAttractor(4, 2, tau=0.5, goal=[1.0, 2.0], start=[0.3, -0.1])
     s = pa.reset()
-    assert s.shape == (pa.n_state,) == (5,)
+    assert s.shape == (pa.n_states,) == (5,)
     np.testing.assert_array_equal(s, [1.0, 0.0, 0.0, 0.3, -0.1])
     s = pa.reset(y0=[0.5, 0.6], dy0=[2.0, -4.0])
     np.testing.assert_array_equal(s, [1.0, 1.0, -2.0, 0.5, 0.6])  # z₀ = τ ẏ₀
@@ -840,7 +840,7 @@ def test_reset_layout():
 
     lc = LimitCycle(4, 3, tau=0.25, goal=[0.1, 0.2, 0.3], amplitude=1.5)
     s = lc.reset()
-    assert s.shape == (lc.n_state,) == (9,)
+    assert s.shape == (lc.n_states,) == (9,)
     np.testing.assert_array_equal(s, [0.0, 1.5, 0.0, 0, 0, 0, 0.1, 0.2, 0.3])
     lc.v0 = np.array([0.2, -0.3])
     s = lc.reset(y0=[1.0, 1.0, 1.0], dy0=[4.0, 0.0, -4.0])

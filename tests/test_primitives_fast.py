@@ -193,16 +193,19 @@ def test_a_policy_is_never_ignored():
         pa.rollout(GRIDS["arange"], 2, policy=lambda t, x: np.zeros((2, 1)))
 
 
+class SoftWall:
+    """A nonlinear coupling term: ÿ gets −k (y − wall)₊³ (a soft wall)."""
+
+    def __init__(self, k=400.0, wall=0.5):
+        self.k, self.wall = k, wall
+
+    def acceleration(self, y, yd):
+        return -self.k * np.clip(y - self.wall, 0.0, None) ** 3
+
+
 def coupled(prim, k=400.0, wall=0.5):
-    """A nonlinear coupling term in the drift: τ ż gets −k (y − wall)₊³ (a soft wall)."""
-    linear = prim.drift
-
-    def drift(t, x):
-        out = linear(t, x).copy()
-        out[:, prim.z_index] -= k * np.clip(x[:, prim.y_index] - wall, 0.0, None) ** 3 / prim.tau
-        return out
-
-    prim.drift = drift
+    """``prim`` with a soft wall at y = ``wall``: the coupling term's τ² C enters τ ż."""
+    prim.coupling = SoftWall(k / prim.tau**2, wall)
     return prim
 
 
@@ -213,7 +216,7 @@ def test_nonlinear_coupling_is_simulated_step_by_step(exploration):
     plain = PointAttractor(5, goal=1.0, exploration=exploration)
     wall = coupled(PointAttractor(5, goal=1.0, exploration=exploration))
     assert not wall.linear_given_phase
-    assert "redefines" in wall.why_not_filter()
+    assert "coupling terms" in wall.why_not_filter()
     with pytest.raises(ValueError, match="does not apply"):
         wall.rollout(t, 2, seed=1, use_filter=True)
     auto = wall.rollout(t, 2, seed=1)
@@ -221,8 +224,11 @@ def test_nonlinear_coupling_is_simulated_step_by_step(exploration):
     linear = plain.rollout(t, 2, seed=1)
     assert np.abs(auto.x - linear.x).max() > 0.05  # the coupling matters: the filter would fail
     np.testing.assert_array_equal(wall.deterministic_states(t), quiet_simulation(wall, t).x[0])
-    with pytest.raises(ValueError, match="not linear given the phase"):
-        wall.deterministic_states_batch(t, np.zeros((2, wall.n_params)))
+    thetas = np.random.default_rng(3).normal(0.0, 20.0, (3, wall.n_params))
+    batch = wall.deterministic_states_batch(t, thetas)  # one simulate call, θ_i per path
+    for i, theta in enumerate(thetas):  # each row is the step-by-step rollout at θ_i
+        wall.theta = theta
+        np.testing.assert_allclose(batch[i], wall.deterministic_states(t), rtol=1e-12, atol=1e-12)
 
 
 # =============================================================================

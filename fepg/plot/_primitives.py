@@ -110,7 +110,7 @@ def plot_trajectories(
         The primitive that produced ``paths`` (it locates y, z and the canonical
         states in the state vector).
     paths : Paths
-        Rollouts, ``paths.x`` of shape (K, S, n) with n = ``primitive.n_state``
+        Rollouts, ``paths.x`` of shape (K, S, n) with n = ``primitive.n_states``
         and ``paths.t`` of shape (S,), e.g. from ``primitive.rollout(t, K)``.
     dof : int
         Degree of freedom whose y and ẏ are shown, ``0 <= dof < n_dofs``.
@@ -132,9 +132,9 @@ def plot_trajectories(
     """
     _check_primitive(primitive)
     x = np.asarray(paths.x)
-    if x.ndim != 3 or x.shape[2] != primitive.n_state:
+    if x.ndim != 3 or x.shape[2] != primitive.n_states:
         raise ValueError(
-            f"paths.x must have shape (K, S, {primitive.n_state}) for this primitive, got {x.shape}"
+            f"paths.x must have shape (K, S, {primitive.n_states}) for this primitive, got {x.shape}"
         )
     if isinstance(dof, bool) or not isinstance(dof, (int, np.integer)):
         raise TypeError(f"dof must be an int, got {dof!r}")

@@ -10,14 +10,18 @@ wherever it applies (``why_not_filter``); ``simulate`` remains the reference.
 
 from ._base import MovementPrimitive
 from ._basis import gaussian_basis, gaussian_features, von_mises_basis, von_mises_features
+from ._coupling import CouplingTerm, ObstacleAvoidance2D, VelocityLimit
 from ._limit_cycle import LimitCycle
 from ._point import ALPHA_ONE_PERCENT, PointAttractor
 
 __all__ = [
     "ALPHA_ONE_PERCENT",
+    "CouplingTerm",
     "LimitCycle",
     "MovementPrimitive",
+    "ObstacleAvoidance2D",
     "PointAttractor",
+    "VelocityLimit",
     "gaussian_basis",
     "gaussian_features",
     "von_mises_basis",

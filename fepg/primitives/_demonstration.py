@@ -7,7 +7,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from fepg.sde.checks import nonnegative
 
-__all__ = ["demonstration"]
+__all__ = ["demonstration", "fit_forcing"]
 
 
 def demonstration(
@@ -51,3 +51,28 @@ def demonstration(
     if y.shape[1] != n_dofs:
         raise ValueError(f"y has {y.shape[1]} DOFs, the primitive has {n_dofs}")
     return t, y, yd, ydd
+
+
+def fit_forcing(
+    prim,
+    canonical: NDArray[np.float64],
+    y: NDArray[np.float64],
+    yd: NDArray[np.float64],
+    ydd: NDArray[np.float64],
+    regularization: float,
+) -> None:
+    """Ridge regression of θ on the forcing target f = τ²ÿ − α_z(β_z(g − y) − τẏ)."""
+    prim.start_velocity = yd[0].copy()
+    tau = prim._tau
+    target = tau**2 * ydd - prim.alpha_z * (prim.beta_z * (prim._goal - y) - tau * yd)
+    phi = prim.features(canonical)  # (T, B)
+    scale = prim.forcing_scale()
+    if np.any(scale == 0):
+        raise ValueError(
+            f"cannot fit: the forcing scale is 0 for DOF(s) {np.flatnonzero(scale == 0)} "
+            "(goal == start with scaling='goal'); use scaling='none' or an amplitude"
+        )
+    gram = phi.T @ phi
+    lam = regularization * max(np.trace(gram) / prim.n_basis, np.finfo(float).tiny)
+    theta = np.linalg.solve(gram + lam * np.eye(prim.n_basis), phi.T @ target) / scale
+    prim._theta = theta.T.copy()

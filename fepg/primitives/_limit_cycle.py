@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -9,7 +11,8 @@ from fepg.sde.checks import positive
 
 from ._base import MovementPrimitive
 from ._basis import von_mises_basis, von_mises_features
-from ._demonstration import demonstration
+from ._coupling import CouplingTerm
+from ._demonstration import demonstration, fit_forcing
 
 __all__ = ["LimitCycle"]
 
@@ -59,6 +62,8 @@ class LimitCycle(MovementPrimitive):
         Height at which neighbouring kernels cross, in (0, 1).
     exploration : float or array_like, shape (P, P), optional
         Parameter-noise std or covariance per unit time (see PointAttractor).
+    coupling : CouplingTerm or sequence of CouplingTerm, optional
+        Accelerations C(y, ẏ) added to ÿ (see PointAttractor).
     """
 
     n_canonical = 3
@@ -77,6 +82,7 @@ class LimitCycle(MovementPrimitive):
         beta_z: float | None = None,
         overlap: float = 0.5,
         exploration: float | ArrayLike | None = None,
+        coupling: CouplingTerm | Iterable[CouplingTerm] | None = None,
     ) -> None:
         self.centres, self.widths = von_mises_basis(n_basis, overlap)
         self.overlap = overlap
@@ -84,7 +90,7 @@ class LimitCycle(MovementPrimitive):
         self.mu = positive(mu, "mu")
         self._v0 = None
         start = goal if start is None else start
-        super().__init__(n_dofs, n_basis, tau, goal, start, alpha_z, beta_z, exploration)
+        super().__init__(n_dofs, n_basis, tau, goal, start, alpha_z, beta_z, exploration, coupling)
 
     @property
     def amplitude(self) -> float:
@@ -216,5 +222,5 @@ class LimitCycle(MovementPrimitive):
         self._start = y[0].copy()
         phase = np.mod((t - t[0]) / self._tau, 2 * np.pi)
         canonical = np.column_stack([phase, np.zeros((t.size, 2))])
-        self._fit_forcing(canonical, y, yd, ydd, regularization)
+        fit_forcing(self, canonical, y, yd, ydd, regularization)
         return self

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Literal
 
 import numpy as np
@@ -11,7 +12,8 @@ from fepg.sde.checks import positive
 
 from ._base import MovementPrimitive
 from ._basis import gaussian_basis, gaussian_features
-from ._demonstration import demonstration
+from ._coupling import CouplingTerm
+from ._demonstration import demonstration, fit_forcing
 
 __all__ = ["ALPHA_ONE_PERCENT", "PointAttractor"]
 
@@ -61,6 +63,9 @@ class PointAttractor(MovementPrimitive):
         Standard deviation σ (Σ = σ² I) or covariance Σ per unit time of the
         parameter noise: the drift becomes F + G(θ + ε) with ε dt = L dW. None or 0
         gives deterministic rollouts.
+    coupling : CouplingTerm or sequence of CouplingTerm, optional
+        Accelerations C(y, ẏ) added to ÿ (e.g. :class:`ObstacleAvoidance2D`,
+        :class:`VelocityLimit`); the rollouts are then simulated step by step.
     """
 
     n_canonical = 1
@@ -79,13 +84,14 @@ class PointAttractor(MovementPrimitive):
         scaling: Literal["goal", "none"] | float | ArrayLike = "goal",
         overlap: float = 0.5,
         exploration: float | ArrayLike | None = None,
+        coupling: CouplingTerm | Iterable[CouplingTerm] | None = None,
     ) -> None:
         self.alpha = ALPHA_ONE_PERCENT if alpha is None else positive(alpha, "alpha")
         self.centres, self.widths = gaussian_basis(n_basis, self.alpha, overlap)
         self._neg_half_widths = -0.5 * self.widths
         self.overlap = overlap
         self._scaling = scaling
-        super().__init__(n_dofs, n_basis, tau, goal, start, alpha_z, beta_z, exploration)
+        super().__init__(n_dofs, n_basis, tau, goal, start, alpha_z, beta_z, exploration, coupling)
         self.scaling = scaling
 
     @property
@@ -240,5 +246,5 @@ class PointAttractor(MovementPrimitive):
         self._set_goal(y[-1].copy())
         self.tau = t[-1] - t[0]
         phase = self.phase(t - t[0])[:, None]
-        self._fit_forcing(phase, y, yd, ydd, regularization)
+        fit_forcing(self, phase, y, yd, ydd, regularization)
         return self

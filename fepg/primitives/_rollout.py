@@ -40,7 +40,7 @@ def phase_data(prim, t):
     t = np.asarray(t, dtype=float)
     key = (t.tobytes(), prim._canonical_key(), prim.alpha_z, prim.beta_z)
     cache = getattr(prim, "_phase_cache", None)
-    if cache is not None and cache[0] == key:
+    if cache is not None and cache[0] == key and prim._phase_cacheable:
         return cache[1]
     grid = time_grid(t, "t")
     canonical = prim.canonical_trajectory(grid)
@@ -94,7 +94,7 @@ def deterministic_rollouts(prim, t, thetas: NDArray[np.float64]) -> NDArray[np.f
     _, canonical, _, _, responses = phase_data(prim, t)
     z, y = _transformation_states(prim, responses, thetas, prim.reset())
     c = prim.n_canonical
-    out = np.empty((thetas.shape[0], canonical.shape[0], prim.n_state))
+    out = np.empty((thetas.shape[0], canonical.shape[0], prim.n_states))
     out[:, :, :c] = canonical
     out[:, :, prim.z_index] = z
     out[:, :, prim.y_index] = y
@@ -199,7 +199,7 @@ def _assemble(prim, grid, canonical, phi, h, responses, dw_tm, noise, n_paths, m
     if m == 0:  # no exploration: K equal paths, computed once
         if not (np.isfinite(z_det).all() and np.isfinite(y_det).all()):
             return None
-        row = np.empty((n_steps + 1, prim.n_state))
+        row = np.empty((n_steps + 1, prim.n_states))
         row[:, :c], row[:, zi], row[:, yi] = canonical, z_det[0], y_det[0]
         x = np.empty((n_paths, *row.shape))
         x[...] = row
@@ -210,7 +210,7 @@ def _assemble(prim, grid, canonical, phi, h, responses, dw_tm, noise, n_paths, m
         y += y_det.transpose(1, 0, 2)
         if not (np.isfinite(z).all() and np.isfinite(y).all()):
             return None
-        x = np.empty((n_paths, n_steps + 1, prim.n_state))
+        x = np.empty((n_paths, n_steps + 1, prim.n_states))
         x[:, :, :c] = canonical
         x[:, :, zi] = z.transpose(1, 0, 2)
         x[:, :, yi] = y.transpose(1, 0, 2)

@@ -301,8 +301,9 @@ class PrimitiveTask:
         score is Σ_{k < until} (c_k⁺ g_k)ᵀ ΔW_k where the range condition g_k = c_k c_k⁺ g_k
         holds on every step (relative residual <= 1e-10); the pseudo-inverses of the
         N small blocks are one stacked call, since every rollout shares the phase.
-        Paths that do not share one canonical trajectory, a primitive that is not
-        ``linear_given_phase`` or a failed check go through
+        Coupling terms change the drift only, not G or C, so the closed form holds for
+        them too. Paths that do not share one canonical trajectory or a failed check go
+        through
         :func:`fepg.gradients.girsanov_score` itself (which then raises, e.g.
         :class:`~fepg.gradients.SingularMeasureError`).
 
@@ -320,10 +321,9 @@ class PrimitiveTask:
         stop = self.n_steps if self.until is None else self.until
         x = getattr(paths, "x", None)
         usable = (
-            prim.linear_given_phase
-            and getattr(paths, "noise", None) is not None
+            getattr(paths, "noise", None) is not None
             and getattr(paths, "method", None) == "euler"
-            and np.shape(x)[1:] == (self.t.size, prim.n_state)
+            and np.shape(x)[1:] == (self.t.size, prim.n_states)
             and np.shape(paths.dW)[1:] == (self.n_steps, prim.n_params)
         )
         if usable and stop > 0:
@@ -432,7 +432,9 @@ class PrimitiveTask:
         is rolled out once *without* the primitive's exploration noise (as PI^BB and
         CMA-ES on DMPs in dmpbbo: deterministic rollouts of the sampled θ_i), and its
         cost is that of :meth:`noiseless_cost`, state cost plus c · ½ θ_iᵀθ_i · T. All
-        K rollouts run at once (:meth:`MovementPrimitive.deterministic_states_batch`).
+        K rollouts run at once (:meth:`MovementPrimitive.deterministic_states_batch`: the
+        linear filter, or with coupling terms one ``simulate`` call whose paths each carry
+        their own θ_i).
 
         Parameters
         ----------
@@ -497,9 +499,9 @@ class PrimitiveTask:
             )
         prim, k = self.primitive, th.shape[0]
         dt = np.diff(self.t)
-        x = np.empty((k, n + 1, prim.n_state))
+        x = np.empty((k, n + 1, prim.n_states))
         x[:, 0] = prim.reset()
-        basis = np.empty((k, n, len(range(prim.n_state)[prim.z_index]), p))
+        basis = np.empty((k, n, len(range(prim.n_states)[prim.z_index]), p))
         for t in range(n):  # a loop over steps; each step is one batched product over paths
             s = x[:, t]
             g = prim.G(s)  # (K, n, P)
