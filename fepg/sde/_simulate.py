@@ -108,7 +108,9 @@ def simulate(
         K; inferred from ``x0`` of shape (K, n) or from ``noise`` when omitted.
     seed : int, Generator, SeedSequence or None
         Randomness of the run. The same seed gives the same numbers however the
-        paths are chunked (see :mod:`fepg.sde._noise`).
+        paths are chunked: each block of 1024 paths draws from its own stream of the
+        seed (a ``SeedSequence`` with the block in its spawn key), whatever the chunk
+        size or executor.
     method : {"euler", "jump_adapted_euler", "milstein", "sri2"}
         The scheme; each refuses models it cannot integrate.
     policy : callable, optional
@@ -165,7 +167,7 @@ def simulate(
     outputs (O(1) per step).
 
     With an executor, each block of paths draws its noise from its own streams (see
-    :mod:`fepg.sde._noise`) on the worker that integrates it, and results are gathered
+    ``seed`` above) on the worker that integrates it, and results are gathered
     in the order of the paths, so a seed gives the same numbers for any executor,
     worker count and ``chunk_size``. The model, policy and accumulators are serialised
     once (with cloudpickle: lambdas work with a standard-library process pool too); one
