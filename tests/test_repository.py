@@ -165,3 +165,35 @@ def test_shipped_files_cite_neither_the_design_file_nor_issue_numbers():
             if CITATION.search(line):
                 hits.append(f"{path.relative_to(ROOT)}:{number}: {line.strip()[:80]}")
     assert not hits, "say what is meant (paper and equation, or a docs page):\n" + "\n".join(hits)
+
+
+PRIVATE = re.compile(r"fepg(\.[a-z]+)*\._[a-z]")
+"""A reference to a private module (``fepg.sde._noise``), which the API reference lacks."""
+
+PUBLIC_PACKAGES = (
+    "fepg.sde", "fepg.sde.checks", "fepg.sde.executors", "fepg.sde.files", "fepg.sde.examples",
+    "fepg.primitives", "fepg.systems", "fepg.gradients", "fepg.tasks", "fepg.train",
+    "fepg.harness", "fepg.plot",
+)  # fmt: skip
+
+
+def test_public_docstrings_point_at_public_names_only():
+    import importlib
+    import inspect
+
+    hits = []
+    for package in PUBLIC_PACKAGES:
+        module = importlib.import_module(package)
+        objects = [(package, module)] + [
+            (f"{package}.{n}", getattr(module, n)) for n in module.__all__
+        ]
+        for name, obj in objects:
+            docs = [(name, inspect.getdoc(obj) or "")]
+            if inspect.isclass(obj):
+                members = [(a, v) for a, v in vars(obj).items() if not a.startswith("_")]
+                docs += [(f"{name}.{a}", inspect.getdoc(v) or "") for a, v in members
+                         if inspect.isfunction(v) or isinstance(v, property)]  # fmt: skip
+            hits += [f"{n}: {m.group(0)}" for n, d in docs for m in PRIVATE.finditer(d)]
+    assert len(objects) > 1 and not hits, "public docstrings name private modules:\n" + "\n".join(
+        hits
+    )
