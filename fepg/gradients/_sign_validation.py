@@ -3,8 +3,9 @@
 :func:`validate_sign_matrix` fits the decomposition ``∂s_{t+h+1}/∂u_t = D (S + E_{t,h})``
 to exact (e.g. CasADi) multi-step Jacobians and reports ε = max ‖E‖₂, the fraction of
 dominant entries that S gets right and the fraction of S's own entries whose sign the
-exact Jacobian shares; :func:`dominant_sign_matrix` reads the majority sign matrix off
-the Jacobians.
+exact Jacobian shares; :meth:`SignValidation.summary` says whether ε is small enough for
+Theorem 1's bound to certify PGSD's direction. :func:`dominant_sign_matrix` reads the
+majority sign matrix off the Jacobians.
 """
 
 from __future__ import annotations
@@ -51,6 +52,14 @@ class SignValidation:
         The same per state row.
     relative_error : float
         ``‖J − D S‖_F / ‖J‖_F`` over all (t, h).
+    sign : ndarray, shape (n, m), optional
+        The S that was validated (gives :attr:`acceptable_epsilon` and
+        :attr:`uncertified_epsilon`); None for a result built without it.
+
+    Notes
+    -----
+    ``str(validation)`` is :meth:`summary`; what ε means and which values are
+    acceptable is explained in :func:`validate_sign_matrix`.
     """
 
     scale: NDArray[np.float64]
@@ -63,6 +72,103 @@ class SignValidation:
     support_sign_fraction: float
     support_row_fraction: NDArray[np.float64]
     relative_error: float
+    sign: NDArray[np.float64] | None = None
+
+    @property
+    def per_horizon(self) -> bool:
+        """Whether D was fitted per horizon step (``scale`` of shape (H, n))."""
+        return np.ndim(self.scale) == 2
+
+    @property
+    def acceptable_epsilon(self) -> float:
+        """``√(min_j c_j)``, c_j the number of states S assigns to control j (controls used).
+
+        The smallest non-zero singular value of S: below it, Theorem 1's bound makes
+        PGSD's direction a descent direction for every tracking error in the range of
+        S (every error when each control has one state); see
+        :func:`validate_sign_matrix`. NaN without ``sign``.
+        """
+        if self.sign is None:
+            return float("nan")
+        c = np.count_nonzero(self.sign, axis=0)
+        return float(np.sqrt(c[c > 0].min()))
+
+    @property
+    def uncertified_epsilon(self) -> float:
+        """``‖S‖₂ = √(max_j c_j)``: from it on, the bound certifies no error at all.
+
+        NaN without ``sign``.
+        """
+        if self.sign is None:
+            return float("nan")
+        return float(np.sqrt(np.count_nonzero(self.sign, axis=0).max()))
+
+    @property
+    def acceptable(self) -> bool | None:
+        """``ε < acceptable_epsilon`` with one D for all h; None when that test does not apply.
+
+        None with ``per_horizon`` scales (no single re-weighted cost exists, so Theorem 1
+        says nothing of that ε) and without ``sign``.
+        """
+        if self.sign is None or self.per_horizon:
+            return None
+        return bool(self.epsilon < self.acceptable_epsilon)
+
+    def summary(self) -> str:
+        """A few lines: ε with its thresholds and verdict, the median, the sign fractions.
+
+        Returns
+        -------
+        str
+            The verdict is "acceptable" when ``ε < acceptable_epsilon``, "partly
+            certified" when ``acceptable_epsilon <= ε < uncertified_epsilon``, and "not
+            certified" from ``uncertified_epsilon`` on (the criterion of
+            :func:`validate_sign_matrix`).
+        """
+        n_steps, horizon, n, m = self.error.shape
+        lines = [
+            f"sign matrix validation: n = {n} states, m = {m} controls, T = {n_steps} "
+            f"steps, H = {horizon}" + (", D per horizon step" if self.per_horizon else ""),
+            f"  ε = max ‖E_t,h‖₂ = {self.epsilon:.3g} (median {self.median:.3g}, "
+            f"‖J − DS‖_F/‖J‖_F = {self.relative_error:.3g})",
+        ]
+        if self.sign is None:
+            lines.append("  verdict: unknown (S not recorded)")
+        elif self.per_horizon:
+            lines.append(
+                "  verdict: none (with D per horizon step no single re-weighted cost exists, "
+                "so Theorem 1 does not apply; validate with per_horizon=False)"
+            )
+        else:
+            lo, hi = self.acceptable_epsilon, self.uncertified_epsilon
+            one_each = bool(np.all(np.count_nonzero(self.sign, axis=0) == 1))
+            if self.epsilon < lo:
+                verdict = (
+                    f"acceptable: ε < {lo:.3g} = √(min states per control); PGSD's direction "
+                    "is a descent direction of the re-weighted cost for every tracking error "
+                    "in the range of S"
+                    + (" (every error: one state per control)" if one_each else "")
+                )
+            elif self.epsilon < hi:
+                verdict = (
+                    f"partly certified: {lo:.3g} <= ε < ‖S‖₂ = {hi:.3g}; only some errors in "
+                    "the range of S are certified"
+                )
+            else:
+                verdict = (
+                    f"not certified: ε >= ‖S‖₂ = {hi:.3g}; Theorem 1's bound certifies the "
+                    "direction for no tracking error (PGSD may still work: the bound is a "
+                    "worst case over (t, h))"
+                )
+            lines.append(f"  verdict: {verdict}")
+        lines.append(
+            f"  dominant entries on S: {100 * self.sign_fraction:.1f} %; S's entries with "
+            f"the Jacobian's sign: {100 * self.support_sign_fraction:.1f} %"
+        )
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary()
 
 
 def _jacobian_stack(jacobians: ArrayLike) -> NDArray[np.float64]:
@@ -88,6 +194,46 @@ def validate_sign_matrix(
     For each state row i, ``d_i = argmin Σ_{t,h} ‖J_i − d_i S_i‖² = mean_{t,h} J_i · S_i``
     (S_i has one ±1), clipped to ``>= min_scale``; then ``E = D⁻¹ J − S``.
 
+    **What ε measures.** ``E_{t,h}`` is the part of the exact Jacobian that S does not
+    describe once each state's scale d_i is divided out: the other controls' influence
+    on a state, and the change of the scale over t and h. Its size is relative to S,
+    whose entries are ±1: ``‖E_{t,h}‖₂ = 1`` is an error as large as S's own entries.
+    ε is its largest value over the trajectory and the horizon, Theorem 1's
+    ``‖E_{t,t'}‖₂ <= ε``.
+
+    **Why it matters.** With ``w_{t'} = Q (s_{t'} − s*_{t'})``, PGSD's gradient for
+    u_t is ``g_t = Σ_{t'} Sᵀ w_{t'} + R u_t``, and the exact gradient of the cost with Q
+    replaced by ``D⁻¹Q`` (Q diagonal; Theorem 1's re-weighted cost J̃) is
+    ``Σ_{t'} (S + E_{t,t'})ᵀ w_{t'} + R u_t = g_t + Σ_{t'} E_{t,t'}ᵀ w_{t'}``. Their
+    difference is at most ``ε Σ_{t'} ‖w_{t'}‖``, hence Theorem 1's ``‖∇J̃‖ <= O(ε)`` at
+    the point PGSD converges to; and g_t is a descent direction of J̃ (positive inner
+    product with ∇J̃) whenever ``ε Σ_{t'} ‖w_{t'}‖ < ‖g_t‖``. For a tracking error that
+    keeps its direction w over the horizon, and leaving out the R term, that is
+    ``ε < ‖Sᵀw‖ / ‖w‖``. With c_j the number of states S assigns to control j, this
+    ratio lies in ``[√(min_j c_j), √(max_j c_j)]`` for w in the range of S (errors that
+    agree, with S's signs, on the states of each control), and in
+    ``[0, √(max_j c_j)]`` for all w (it is 0 for errors whose terms cancel in Sᵀw).
+
+    **Which values to accept.** ``ε < √(min_j c_j)`` (``acceptable_epsilon``; 1 when each
+    control has one state, then for every error): acceptable, the bound certifies
+    every error in the range of S. From ``‖S‖₂ = √(max_j c_j)`` on
+    (``uncertified_epsilon``) it certifies none. The bound is a worst case over (t, h),
+    so PGSD can still work above it; ``median`` and ``support_sign_fraction`` then say
+    whether the violation is rare and whether S at least gets the signs right.
+    :meth:`SignValidation.summary` prints this verdict.
+
+    **Values ε cannot go below.** A state that u_t does not move by step t + h + 1 has a
+    zero row in ``J_{t,h}``, so that row of E is ``−S_i`` and ``‖E_{t,h}‖₂ >= 1``. Under
+    the explicit Euler step a position row of ``∂s_{t+1}/∂u_t`` is zero (the control
+    reaches a position through its velocity, one step later), so ε >= 1 for any S that
+    assigns a position to a control, e.g. ε = 1 exactly for a pendulum of constant
+    inertia with S = (1, 1)ᵀ and H = 1; the
+    semi-implicit step has no such zero row.
+
+    ``per_horizon=True`` fits one D per h, which absorbs the growth of the position rows
+    with h; no single re-weighted cost corresponds to it, so its ε describes the fit of
+    S and not Theorem 1's condition (``acceptable`` is None).
+
     Parameters
     ----------
     jacobians : array_like, shape (T, H, n, m)
@@ -104,6 +250,8 @@ def validate_sign_matrix(
     Returns
     -------
     SignValidation
+        Its :meth:`~SignValidation.summary` (also ``str(result)``) gives ε with the
+        thresholds above and the verdict.
     """
     j = _jacobian_stack(jacobians)
     n, m = j.shape[-2:]
@@ -156,6 +304,7 @@ def validate_sign_matrix(
         support_sign_fraction=support_frac,
         support_row_fraction=support_rows,
         relative_error=rel,
+        sign=s,
     )
 
 

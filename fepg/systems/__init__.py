@@ -11,6 +11,11 @@ the ``∂s_{t'}/∂u_t`` of the signed-derivative policy gradient (PGSD paper §
 :mod:`fepg.train` uses it, so they all draw noise the same way). :class:`JumpToy` is the
 quadruped-jump model of the PGSD paper's §IV-C.
 
+A user's own model: :func:`casadi_system` builds a :class:`DiscreteSystem` from CasADi
+expressions of the drift F and diffusion G (Euler or semi-implicit step, exact
+Jacobians), and :func:`check_system` says which member of the :class:`System` protocol
+a hand-written class lacks or gets wrong.
+
 >>> import numpy as np
 >>> from fepg.systems import LissajousPath, TwoLinkArm, joint_reference
 >>> arm = TwoLinkArm()
@@ -23,6 +28,7 @@ This layer imports only :mod:`fepg.sde`.
 from ._arm import ELBOWS, ArmParameters, TwoLinkArm
 from ._car import CarParameters, RCCar
 from ._discrete import INTEGRATORS, DiscreteSystem
+from ._from_casadi import casadi_system
 from ._jacobians import multi_step_jacobians
 from ._jump_toy import (
     JUMP_FLIPPED,
@@ -38,7 +44,7 @@ from ._lqr import (
     riccati_gains,
     tracking_lqr,
 )
-from ._protocol import System
+from ._protocol import System, check_system
 from ._reference import JointReference, LissajousPath, joint_reference
 from ._rollout import Policy, Trajectory, closed_loop_rollout
 from ._track import FigureEightTrack
@@ -64,6 +70,8 @@ __all__ = [
     "TrackingLQR",
     "Trajectory",
     "TwoLinkArm",
+    "casadi_system",
+    "check_system",
     "closed_loop_rollout",
     "iterative_lqr",
     "joint_reference",

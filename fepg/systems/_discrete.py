@@ -10,9 +10,10 @@ of a continuous-time SDE ``ds = F(s, u; ρ(t)) dt + G(s; ρ(t)) dW`` that
 
     s_{k+1} = s_k + F(s_k, u_k) dt + G(s_k) √dt ξ_k
 
-Subclasses build SX expressions and call :meth:`DiscreteSystem._build` once;
-every Function (single point, mapped per batch size, ``mapaccum`` per horizon)
-is built once per instance and cached.
+A user's own model is built with :func:`fepg.systems.casadi_system` (the documented
+way); the shipped systems subclass :class:`DiscreteSystem`, build SX expressions and call
+:meth:`DiscreteSystem._build` once. Every Function (single point, mapped per batch size,
+``mapaccum`` per horizon) is built once per instance and cached.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ INTEGRATORS: tuple[str, ...] = ("euler", "semi_implicit")
 
 class DiscreteSystem:
     """Base of the CasADi models: step, rollout, exact Jacobians, SDE.
+
+    Build one from your own CasADi expressions with :func:`fepg.systems.casadi_system`.
 
     Attributes
     ----------
@@ -228,7 +231,8 @@ class DiscreteSystem:
         args = [
             np.broadcast_to(s0b, (k, self.n_states)).T,
             np.broadcast_to(ub, (k, n_steps, self.n_controls)).reshape(-1, self.n_controls).T,
-            np.broadcast_to(xib, (k, n_steps, self.n_noise)).reshape(-1, self.n_noise).T,
+            # the rows given: a deterministic system has n_noise = 0 columns
+            np.broadcast_to(xib, (k, n_steps, self.n_noise)).reshape(k * n_steps, self.n_noise).T,
             rho_cols.T,
         ]
         res = fold.mapped(k)(*args).full()  # (n, K T)
@@ -282,7 +286,9 @@ class DiscreteSystem:
             times = float(times) + self.dt * np.arange(n_steps)
         times = self._times(times, n_steps)
         _, a, b = self._jac(n_steps, sb, ub, self._xi(xi, n_steps), self._rho(times))
-        return a, b
+        # a one-column matrix (B for m = 1, A for n = 1) comes back as a vector: (T, n, 1)
+        n, m = self.n_states, self.n_controls
+        return a.reshape(n_steps, n, n), b.reshape(n_steps, n, m)
 
     def drift(self, t: float, s: NDArray[np.float64], u: NDArray[np.float64]) -> NDArray:
         """Continuous-time drift F, batched: s (K, n), u (K, p) -> (K, n).
