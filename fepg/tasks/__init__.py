@@ -17,6 +17,9 @@
   Fisher information, the Gaussian-smoothed J): :func:`linear_quadratic_task`
   (:class:`LinearQuadraticTask`, rollouts :class:`LinearQuadraticRollouts`, recorded
   draws :class:`LinearQuadraticNoise`), the test bed of the policy-search family.
+- The user's own problem: :class:`SDETask` makes a task of any controlled SDE (a
+  :class:`fepg.sde.JumpDiffusion` with ``drift(t, x, u)``), a parametrised policy and a
+  cost, for the gradients and the parameter-space methods alike.
 
 This layer imports :mod:`fepg.sde`, :mod:`fepg.primitives`, :mod:`fepg.systems` and
 :mod:`fepg.gradients`, never :mod:`fepg.train`.
@@ -33,7 +36,7 @@ from ._arm import (
 from ._car import CAR_FEATURE_NAMES, CAR_SIGN_MATRIX, CAR_STATE_WEIGHTS, CarFeatures, car_tracking
 from ._control_costs import ControlCost
 from ._episodes import EpisodicTracking, episodic_tracking
-from ._feature_map import FeatureMap
+from ._feature_map import FeatureMap, check_feature_map
 from ._jump import JumpTask, jump_success_rate, jump_task
 from ._linear_quadratic import LinearQuadraticTask, linear_quadratic_task
 from ._linear_quadratic_data import LinearQuadraticNoise, LinearQuadraticRollouts
@@ -49,6 +52,7 @@ from ._requests import (
     answered_requests,
 )
 from ._rhythmic import rhythmic_task
+from ._sde_task import SDETask
 from ._tracking import TrackingTask
 from ._via_point import via_point_task
 
@@ -76,12 +80,14 @@ __all__ = [
     "ParameterRollouts",
     "PrimitiveTask",
     "Request",
+    "SDETask",
     "StepCosts",
     "StepRollouts",
     "TrackingTask",
     "answered_requests",
     "arm_tracking",
     "car_tracking",
+    "check_feature_map",
     "episodic_tracking",
     "jump_success_rate",
     "jump_task",
