@@ -250,9 +250,13 @@ def test_learners_without_a_state_refuse_a_checkpoint(name, tmp_path):
 
 # -- divergence --------------------------------------------------------------------------------
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.parametrize("step_size", [1e4, 1e8])
-def test_a_diverging_receding_horizon_run_raises_with_the_run_so_far(step_size):
-    learner = RecedingHorizon(ARM.signed_derivative(), step_size=step_size)
+@pytest.mark.parametrize(
+    ("gradient", "step_size"),
+    [("signed", 1e4), ("signed", 1e8), ("true", 1e6)],  # the true gradient's Jacobians blow up
+)
+def test_a_diverging_receding_horizon_run_raises_with_the_run_so_far(gradient, step_size):
+    estimator = ARM.signed_derivative() if gradient == "signed" else ARM.model_gradient()
+    learner = RecedingHorizon(estimator, step_size=step_size)
     with pytest.raises(DivergedError, match="lower step_size") as info:
         run_online(learner, ARM, ARM.theta0, n_steps=300, seed=0)
     assert isinstance(info.value, FloatingPointError)

@@ -75,6 +75,13 @@ def _window_gradient(task, estimator, theta, window, t0, prev=None) -> NDArray[n
         if estimator.closed_loop:
             a = _closed_loop_a(task.features, theta, s[:-1], a, b, t0, task.dt)
         jac = multi_step_jacobians(a, b, estimator.horizon)
+        t_max = a.shape[0]
+        if not all(np.isfinite(jac[: t_max - h, h]).all() for h in range(estimator.horizon)):
+            # the trajectory has run away (a step size too large): a divergence, not bad input
+            raise FloatingPointError(
+                f"the Jacobians of the window starting at t = {t0:.6g} overflowed to NaN or inf "
+                "(the trajectory diverged)"
+            )
         grad = estimator(s, u, ref, phi, jac, task.mask).gradient
     if task.control_cost is not None:
         g = 0.5 * task.control_cost.gradient(u, prev)
