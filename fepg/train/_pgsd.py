@@ -74,9 +74,9 @@ def _window_gradient(task, estimator, theta, window, t0, prev=None) -> NDArray[n
         a, b = task.system.jacobians(s[:-1], u, xi, t0=t0)
         if estimator.closed_loop:
             a = _closed_loop_a(task.features, theta, s[:-1], a, b, t0, task.dt)
-        jac = multi_step_jacobians(a, b, estimator.horizon)
-        t_max = a.shape[0]
-        if not all(np.isfinite(jac[: t_max - h, h]).all() for h in range(estimator.horizon)):
+        # entries past the window's end are never read: 0 there, so one check covers the rest
+        jac = multi_step_jacobians(a, b, estimator.horizon, fill=0.0)
+        if not np.isfinite(jac).all():
             # the trajectory has run away (a step size too large): a divergence, not bad input
             raise FloatingPointError(
                 f"the Jacobians of the window starting at t = {t0:.6g} overflowed to NaN or inf "
