@@ -6,6 +6,10 @@
   ``trajectories.png``, ``history.json``, ``history.csv`` and ``theta.npz`` to DIR and
   prints a summary; ``--resume`` continues the run's ``checkpoint.npz`` in DIR to the
   budget given, as if uninterrupted (every method; cmaes by replaying its generations).
+  TASK may be a user's task factory, ``module:function``, ``file.py:function`` or
+  ``file.py`` (its ``task``), run by :func:`fepg.train.optimize` with any method whose
+  requests the task answers, each method's own settings changed with ``--set KEY=VALUE``
+  (:mod:`fepg.cli._user_problem`).
 - ``fepg compare TASK --methods A,B --seeds N``: the family harness (:mod:`fepg.harness`)
   with its tuned settings; writes ``table.md``, ``table.csv`` and ``curves.png``.
 - ``fepg demo``: the tour (a jump diffusion against its closed form, the two primitive tasks).
@@ -22,6 +26,8 @@ from ._compare import compare_command
 from ._demo import add_demo, run_demo_command
 from ._run import resumable, run_command
 from ._tasks import COMPARE_TASKS, RECIPES, TASKS
+from ._user_problem import USER_BUDGET, user_listing
+from ._user_task import is_task_spec
 
 __all__ = ["main"]
 
@@ -33,9 +39,19 @@ _DEBUG = {
 
 
 def _task(text: str) -> str:
-    if text not in TASKS:
-        raise argparse.ArgumentTypeError(f"unknown task {text!r}; tasks: {', '.join(TASKS)}")
+    if text not in TASKS and not is_task_spec(text):
+        raise argparse.ArgumentTypeError(
+            f"unknown task {text!r}; tasks: {', '.join(TASKS)}, or a task factory of your own "
+            "(module:function, file.py:function or file.py)"
+        )
     return text
+
+
+_SET_HELP = (
+    "on a user task, a setting of the method (repeatable): KEY=VALUE, VALUE true/false, "
+    "none, a number, numbers separated by commas or text; each method's own defaults "
+    "otherwise (exploration 1); an unknown KEY is refused with the valid ones"
+)
 
 
 def _parser() -> Parser:
@@ -47,11 +63,27 @@ def _parser() -> Parser:
     listing = sub.add_parser("list", help="the tasks and the methods of each")
     listing.add_argument("--debug", **_DEBUG)
     run = sub.add_parser("run", help="train one method on one task; plots, history, θ")
-    run.add_argument("task", type=_task, metavar="TASK", help=f"one of {', '.join(TASKS)}")
-    run.add_argument("--method", metavar="M", help="a method of the task (fepg list)")
+    run.add_argument(
+        "task",
+        type=_task,
+        metavar="TASK",
+        help=f"one of {', '.join(TASKS)}, or your own task factory: module:function, "
+        "file.py:function or file.py (its function task), called with no argument",
+    )
+    run.add_argument(
+        "--method",
+        metavar="M",
+        help="a method of the task (fepg list); on a user task any whose requests it answers",
+    )
+    run.add_argument("--set", action="append", metavar="KEY=VALUE", dest="set", help=_SET_HELP)
     compare = sub.add_parser("compare", help="the family harness on one task: table, curves")
     compare.add_argument(
-        "task", type=_task, metavar="TASK", help=f"one of {', '.join(COMPARE_TASKS)}"
+        "task",
+        type=_task,
+        metavar="TASK",
+        help=f"one of {', '.join(COMPARE_TASKS)} (the tuned settings), or your own task "
+        "factory (module:function, file.py:function or file.py): each method's own defaults, "
+        f"budget {USER_BUDGET} rollouts unless --rollouts",
     )
     compare.add_argument("--methods", metavar="A,B,C", help="methods (default: all of the task)")
     compare.add_argument("--seeds", type=count(1), default=10, help="seeds 0..N-1 (default 10)")
@@ -63,7 +95,8 @@ def _parser() -> Parser:
             "--rollouts",
             type=count(1),
             metavar="B",
-            help="budget in rollouts (episodes on the arm, trials for jump)",
+            help="budget in rollouts (episodes on the arm, trials for jump"
+            + (f"; default {USER_BUDGET} on a user task)" if name == "run" else ")"),
         )
         budget.add_argument(
             "--steps", type=count(1), metavar="N", help="budget in system steps (arm, car)"
@@ -97,7 +130,8 @@ def _parser() -> Parser:
 
 
 def list_command(args: argparse.Namespace) -> int:
-    """Print the tasks and the methods that apply to each (the default first).
+    """Print the tasks and the methods that apply to each (the default first), and how
+    ``fepg run`` takes a task factory of the user's.
 
     Parameters
     ----------
@@ -116,6 +150,7 @@ def list_command(args: argparse.Namespace) -> int:
             print(f"  {slug}{default}: {recipe.about}; {recipe.budget} {recipe.unit}{resume}")
         if task in COMPARE_TASKS:
             print(f"  (fepg compare {task}: the harness's methods with their tuned settings)")
+    print("\n".join(user_listing()))
     return 0
 
 

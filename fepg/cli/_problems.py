@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
 
@@ -33,11 +33,19 @@ class Outcome:
     curve : tuple
         ``(x (M,), y (M,), x label, y label, log y)`` of the learning curve
         (:func:`fepg.plot.plot_metric_curve`).
-    trajectories : callable
+    trajectories : callable or None
         ``trajectories() -> Figure``: θ₀ against θ, in a new figure (a :mod:`fepg.plot`
-        function with its data).
+        function with its data); None where there is no plot of the task (``note`` says
+        so).
     used : int
         The experience spent, in the recipe's unit.
+    at_start, at_end : str
+        Where the initial and final metric are taken, for the summary (``"at θ₀"``,
+        ``"learned"``).
+    note : str
+        More lines for the summary (indented, joined by newlines), or "".
+    extra : dict
+        Further entries of ``history.json``.
     """
 
     history: dict
@@ -47,8 +55,12 @@ class Outcome:
     initial_metric: float
     final_metric: float
     curve: tuple
-    trajectories: Callable[[], Any]
+    trajectories: Callable[[], Any] | None
     used: int
+    at_start: str = "at θ₀"
+    at_end: str = "learned"
+    note: str = ""
+    extra: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -306,7 +318,7 @@ def problem(task_name: str, slug: str, recipe: Recipe, budget: int, seed: int) -
     Parameters
     ----------
     task_name, slug : str
-        The task and the method.
+        The task (a shipped task's name, or a user's factory) and the method.
     recipe : Recipe
         Their recipe.
     budget : int
@@ -317,7 +329,13 @@ def problem(task_name: str, slug: str, recipe: Recipe, budget: int, seed: int) -
     Returns
     -------
     Problem
+        A user task's (a :class:`~fepg.cli._user_problem.UserRecipe`) from
+        :func:`~fepg.cli._user_problem.user_problem`.
     """
+    from ._user_problem import UserRecipe, user_problem
+
+    if isinstance(recipe, UserRecipe):
+        return user_problem(recipe, budget, seed)
     if recipe.loop == "train":
         return _primitive(task_name, slug, recipe, budget, seed)
     if recipe.loop == "optimize":

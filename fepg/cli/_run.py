@@ -5,7 +5,10 @@ for every one: ``curve.png`` (:func:`fepg.plot.plot_metric_curve`), ``trajectori
 against the learned θ, drawn by the :mod:`fepg.plot` function of the task's kind),
 ``history.json`` (the configuration and every per-update record but wall times, so the same
 seed gives the same file), ``history.csv`` and ``theta.npz`` (``theta0`` and ``theta``,
-through :func:`fepg.sde.files.write_npz`, no pickle). ``--resume`` continues the
+through :func:`fepg.sde.files.write_npz`, no pickle). A user's task factory
+(:mod:`fepg.cli._user_problem`) runs in ``optimize`` with the same outputs, but
+``trajectories.png`` only for the kinds of task :mod:`fepg.plot` draws (the summary says
+when it is left out). ``--resume`` continues the
 checkpoint ``checkpoint.npz`` in DIR, to the budget given (which may be larger than the
 first run's): :func:`fepg.train.optimize` (and ``train``) write it after every update,
 :func:`fepg.train.run_online` every 500 steps (pgsd and true-gradient with
@@ -41,8 +44,16 @@ from ._common import (
     write_json,
 )
 from ._problems import Outcome, Problem, problem
-from ._run_checks import CHECKPOINT, budget_of, check, check_budget, check_resume, resumable
-from ._tasks import RECIPES, Recipe
+from ._run_checks import (
+    CHECKPOINT,
+    budget_of,
+    check,
+    check_budget,
+    check_resume,
+    recipe_of,
+    resumable,
+)
+from ._tasks import Recipe
 
 __all__ = ["Outcome", "check", "check_budget", "execute", "resumable", "run_command"]
 
@@ -116,7 +127,7 @@ def execute(args: argparse.Namespace) -> tuple[Recipe, Outcome, int]:
     budget : int
         In the recipe's unit.
     """
-    recipe = RECIPES[args.task][args.method]
+    recipe = recipe_of(args)
     budget = budget_of(args, recipe)
     run = problem(args.task, args.method, recipe, budget, args.seed)
     checkpoint = args.out / CHECKPOINT
@@ -169,7 +180,12 @@ def _run_and_write(args: argparse.Namespace) -> int:
     x, y, xlabel, ylabel, log = outcome.curve
     curve = plot_metric_curve(x, y, xlabel=xlabel, ylabel=ylabel, title=title, log=log)
     save_figure(curve, out / "curve.png")
-    save_figure(outcome.trajectories(), out / "trajectories.png")
+    figures = ["curve.png"]
+    if outcome.trajectories is not None:
+        save_figure(outcome.trajectories(), out / "trajectories.png")
+        figures.append("trajectories.png")
+    else:  # one an earlier run left would pass for this run's
+        (out / "trajectories.png").unlink(missing_ok=True)
     columns = {k: np.asarray(v) for k, v in outcome.history.items()}
     record = {
         "task": args.task,
@@ -187,6 +203,7 @@ def _run_and_write(args: argparse.Namespace) -> int:
         "theta0": outcome.theta0,
         "theta": outcome.theta,
         "history": columns,
+        **outcome.extra,
     }
     write_json(out / "history.json", record)
     write_csv(out / "history.csv", columns)
@@ -202,11 +219,12 @@ def _run_and_write(args: argparse.Namespace) -> int:
         f"{record['updates']} updates in {seconds:.2f} s"
         + (" (resumed from the checkpoint)" if args.resume else ""),
         f"  settings: {', '.join(f'{k} {v}' for k, v in recipe.settings.items()) or 'defaults'}",
-        f"  {outcome.metric_name}: {outcome.initial_metric:.4g} at θ₀ -> "
-        f"{outcome.final_metric:.4g} learned (ratio {ratio:.3g})",
+        f"  {outcome.metric_name}: {outcome.initial_metric:.4g} {outcome.at_start} -> "
+        f"{outcome.final_metric:.4g} {outcome.at_end} (ratio {ratio:.3g})",
         f"  θ: {np.asarray(outcome.theta).size} parameters, |θ| = "
         f"{np.linalg.norm(outcome.theta):.4g}",
-        f"wrote {out}/: curve.png, trajectories.png, history.json, history.csv, theta.npz"
+        *([f"  {outcome.note}"] if outcome.note else []),
+        f"wrote {out}/: {', '.join(figures)}, history.json, history.csv, theta.npz"
         + (f", {CHECKPOINT}" if resumable(recipe) else ""),
     ]
     print("\n".join(lines))

@@ -1,5 +1,7 @@
 """The checks of ``fepg run``'s arguments: the task's methods, the budget's option and
-size (at least one update, within the machine's memory) and ``--resume``."""
+size (at least one update, within the machine's memory) and ``--resume``; for a user's
+task factory, that it gives a task whose requests the method makes
+(:func:`fepg.cli._user_problem.user_recipe`)."""
 
 from __future__ import annotations
 
@@ -11,10 +13,37 @@ from fepg.sde.files import npz_path, read_npz
 from ._common import UsageError, machine_memory
 from ._problems import Problem, problem
 from ._tasks import RECIPES, Recipe
+from ._user_problem import UserRecipe, check_user_resume, user_recipe
+from ._user_task import is_task_spec
 
-__all__ = ["CHECKPOINT", "budget_of", "check", "check_budget", "check_resume", "resumable"]
+__all__ = [
+    "CHECKPOINT",
+    "budget_of",
+    "check",
+    "check_budget",
+    "check_resume",
+    "recipe_of",
+    "resumable",
+]
 
 CHECKPOINT = "checkpoint.npz"
+
+
+def recipe_of(args: argparse.Namespace) -> Recipe:
+    """The recipe of ``fepg run``: a shipped task's (:data:`~fepg.cli._tasks.RECIPES`), or
+    the user task's that :func:`check` made (``args.recipe``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Checked by :func:`check`.
+
+    Returns
+    -------
+    Recipe
+    """
+    recipe = getattr(args, "recipe", None)
+    return RECIPES[args.task][args.method] if recipe is None else recipe
 
 
 def budget_of(args: argparse.Namespace, recipe: Recipe) -> int:
@@ -60,8 +89,8 @@ def check_budget(args: argparse.Namespace) -> None:
     UsageError
         Naming the option and the smallest budget that buys one update, or the memory.
     """
-    recipe = RECIPES[args.task][args.method]
-    if args.rollouts is None and args.steps is None:
+    recipe = recipe_of(args)
+    if args.rollouts is None and args.steps is None and not isinstance(recipe, UserRecipe):
         return  # the recipe's default budget buys updates and fits
     budget = budget_of(args, recipe)
     probe = problem(args.task, args.method, recipe, 1, args.seed)
@@ -89,16 +118,20 @@ def check_budget(args: argparse.Namespace) -> None:
 
 
 def check_resume(args: argparse.Namespace) -> None:
-    """Refuse ``--resume`` to a budget below what the checkpoint has used already."""
-    recipe = RECIPES[args.task][args.method]
+    """Refuse ``--resume`` to a budget below what the checkpoint has used already, and on a
+    user task a checkpoint of another task, method or setting."""
+    recipe = recipe_of(args)
     path = npz_path(args.out / CHECKPOINT)
     data = read_npz(path, kind="checkpoint")
+    probe = problem(args.task, args.method, recipe, 1, args.seed)
     try:
-        counters = json.loads(str(data["meta"]))["counters"]
+        meta = json.loads(str(data["meta"]))
+        if isinstance(recipe, UserRecipe):
+            check_user_resume(recipe, meta["config"], path, probe.runner)
+        counters = meta["counters"]
         used = int(counters["used" if recipe.loop in ("train", "optimize") else "steps"])
     except (KeyError, TypeError, ValueError):
         return  # not a checkpoint of this loop: the loop refuses it by name
-    probe = problem(args.task, args.method, recipe, 1, args.seed)
     budget = budget_of(args, recipe) // probe.per
     if budget < used:
         option, flag, unit = _option(args, recipe)
@@ -137,7 +170,17 @@ def check(args: argparse.Namespace) -> None:
     UsageError
         Naming the problem.
     """
-    recipes = RECIPES[args.task]
+    user = is_task_spec(args.task)
+    if user:
+        args.recipe = user_recipe(args)  # the factory is called here, once
+        recipes = {args.method: args.recipe}
+    else:
+        recipes = RECIPES[args.task]
+        if getattr(args, "set", None):
+            raise UsageError(
+                f"--set applies to a user task (TASK given as module:function or file.py); "
+                f"{args.task} runs its own settings (fepg list)"
+            )
     if args.method is None:
         args.method = next(iter(recipes))
     if args.method not in recipes:
@@ -161,6 +204,12 @@ def check(args: argparse.Namespace) -> None:
         raise UsageError(
             f"--steps does not apply to {args.method} on {args.task}: its budget "
             f"counts {recipe.unit}; give --rollouts B"
+        )
+    if (args.workers > 1 or args.scheduler) and user:
+        raise UsageError(
+            "--workers/--scheduler do not apply to fepg run on a user task: its rollouts run "
+            "in this process; pass an executor to fepg.train.optimize(..., executor=) from "
+            "Python for a task whose methods take one"
         )
     if args.workers > 1 or args.scheduler:
         raise UsageError(

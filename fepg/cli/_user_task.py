@@ -4,23 +4,34 @@ The function (a *task factory*) takes no required argument and returns a task: a
 that declares the requests it answers (``requests``, see :func:`fepg.tasks.answered_requests`)
 and its number of parameters ``n_params``; ``theta0`` (shape (P,)) is the start when it has
 one, zeros otherwise.
+
+A module is imported with the current folder on the import path (as ``python -m`` does), a
+file with its own folder there (as ``python file.py`` does), so either may import its
+neighbours. That the spec does not lead to a factory (no such module, file or function, a
+function that needs arguments) or the factory's result is not a task are usage errors;
+an exception raised while the user's module is imported or the factory runs is the
+user's code failing and is raised as a :class:`RuntimeError` naming the factory, with the
+original exception as its cause.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import importlib.util
 import inspect
+import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
 
 from ._common import UsageError
 
-__all__ = ["is_task_spec", "load_task_factory", "user_task", "user_theta0"]
+__all__ = ["factory_name", "is_task_spec", "load_task_factory", "user_task", "user_theta0"]
 
 
 def is_task_spec(text: str) -> bool:
@@ -36,6 +47,43 @@ def is_task_spec(text: str) -> bool:
     bool
     """
     return ":" in text or text.endswith(".py")
+
+
+def _split(spec: str) -> tuple[str, str, bool]:
+    """``(module or file, function, is a file)`` of a spec (a path ending in ``.py`` is a
+    file and its function ``task``: a drive letter's ``:`` is not a separator)."""
+    if not isinstance(spec, str) or not spec:
+        raise UsageError(
+            f"task factory must be 'module:function' or 'file.py:function', got {spec!r}"
+        )
+    if spec.endswith(".py"):
+        return spec, "task", True
+    module_part, _, attr = spec.rpartition(":")
+    if not module_part:
+        raise UsageError(f"task factory {spec!r}: no module or file before ':'")
+    if not attr:
+        raise UsageError(f"task factory {spec!r}: no function named after ':'")
+    is_file = module_part.endswith(".py") or "/" in module_part or "\\" in module_part
+    return module_part, attr, is_file
+
+
+def factory_name(spec: str) -> str:
+    """The factory a spec names, spelled the same however it was given: ``module:function``,
+    or the file's absolute path and ``:function`` (``task`` for a bare file).
+
+    Parameters
+    ----------
+    spec : str
+        As :func:`load_task_factory`.
+
+    Returns
+    -------
+    str
+    """
+    module_part, attr, is_file = _split(spec)
+    if is_file:
+        module_part = str(Path(module_part).resolve())
+    return f"{module_part}:{attr}"
 
 
 def load_task_factory(spec: str) -> Callable[[], Any]:
@@ -56,25 +104,13 @@ def load_task_factory(spec: str) -> Callable[[], Any]:
     Raises
     ------
     UsageError
-        The module or file cannot be imported, has no such function, or it is not
+        The module or file cannot be found, has no such function, or it is not
         callable without arguments.
+    RuntimeError
+        Importing the module or file raised (its exception is the cause).
     """
-    if not isinstance(spec, str) or not spec:
-        raise UsageError(
-            f"task factory must be 'module:function' or 'file.py:function', got {spec!r}"
-        )
-    module_part, sep, attr = spec.rpartition(":") if ":" in spec else (spec, "", "task")
-    if sep and not attr:
-        raise UsageError(f"task factory {spec!r}: no function named after ':'")
-    if module_part.endswith(".py") or "/" in module_part or "\\" in module_part:
-        module = _import_file(Path(module_part), spec)
-    else:
-        try:
-            module = importlib.import_module(module_part)
-        except ImportError as exc:
-            raise UsageError(
-                f"task factory {spec!r}: cannot import {module_part!r} ({exc})"
-            ) from exc
+    module_part, attr, is_file = _split(spec)
+    module = _import_file(Path(module_part), spec) if is_file else _import(module_part, spec)
     factory = getattr(module, attr, None)
     if factory is None:
         raise UsageError(f"task factory {spec!r}: {module_part} has no attribute {attr!r}")
@@ -93,7 +129,39 @@ def load_task_factory(spec: str) -> Callable[[], Any]:
     return factory
 
 
-def _import_file(path: Path, spec: str):
+@contextlib.contextmanager
+def _on_path(folder: str) -> Iterator[None]:
+    """``folder`` first on ``sys.path`` while the block runs (where it was not already)."""
+    if folder in sys.path:
+        yield
+        return
+    sys.path.insert(0, folder)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ValueError):
+            sys.path.remove(folder)
+
+
+def _import(name: str, spec: str) -> ModuleType:
+    with _on_path(os.getcwd()):
+        try:
+            return importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            missing = exc.name or ""
+            if missing and (name == missing or name.startswith(missing + ".")):
+                raise UsageError(
+                    f"task factory {spec!r}: no module named {missing!r} (on the import path "
+                    f"or in {os.getcwd()})"
+                ) from None
+            raise RuntimeError(f"task factory {spec!r}: importing {name} failed: {exc}") from exc
+        except Exception as exc:
+            raise RuntimeError(
+                f"task factory {spec!r}: importing {name} failed: {type(exc).__name__}: {exc}"
+            ) from exc
+
+
+def _import_file(path: Path, spec: str) -> ModuleType:
     if not path.is_file():
         raise UsageError(f"task factory {spec!r}: {path} is not a file")
     resolved = path.resolve()
@@ -108,10 +176,13 @@ def _import_file(path: Path, spec: str):
     module = importlib.util.module_from_spec(loader_spec)
     sys.modules[name] = module  # before executing it: dataclasses and pickling look it up
     try:
-        loader_spec.loader.exec_module(module)
+        with _on_path(str(resolved.parent)):
+            loader_spec.loader.exec_module(module)
     except Exception as exc:
         del sys.modules[name]
-        raise UsageError(f"task factory {spec!r}: importing {path} failed: {exc!r}") from exc
+        raise RuntimeError(
+            f"task factory {spec!r}: importing {path} failed: {type(exc).__name__}: {exc}"
+        ) from exc
     return module
 
 
@@ -131,22 +202,27 @@ def user_task(spec: str) -> Any:
     Raises
     ------
     UsageError
-        The factory fails, or its result is not a task (no ``requests`` it answers, no
-        integer ``n_params``).
+        No factory (:func:`load_task_factory`), or its result is not a task (no
+        ``requests`` it answers, no integer ``n_params``).
+    RuntimeError
+        The import or the factory raised (its exception is the cause).
     """
     from fepg.tasks import answered_requests
 
     factory = load_task_factory(spec)
-    task = factory()
+    try:
+        task = factory()
+    except Exception as exc:
+        raise RuntimeError(f"task factory {spec!r} raised {type(exc).__name__}: {exc}") from exc
     try:
         answered_requests(task)
     except TypeError as exc:
-        raise UsageError(f"task factory {spec!r} returned a {type(task).__name__}: {exc}") from None
+        raise UsageError(f"task factory {spec!r} did not return a task: {exc}") from None
     n = getattr(task, "n_params", None)
     if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
         raise UsageError(
-            f"task factory {spec!r} returned a {type(task).__name__} without an integer "
-            f"n_params >= 1 (got {n!r})"
+            f"task factory {spec!r} did not return a task: {type(task).__name__} has no "
+            f"integer n_params >= 1 (the number of parameters; got {n!r})"
         )
     return task
 
@@ -164,14 +240,25 @@ def user_theta0(task: Any, spec: str) -> np.ndarray:
     Returns
     -------
     ndarray, shape (P,)
+
+    Raises
+    ------
+    UsageError
+        ``theta0`` is not P finite numbers.
     """
     p = int(task.n_params)
     theta0 = getattr(task, "theta0", None)
     if theta0 is None:
         return np.zeros(p)
-    arr = np.asarray(theta0, dtype=float)
-    if arr.shape != (p,) or not np.all(np.isfinite(arr)):
+    try:
+        arr = np.asarray(theta0, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (p,) or not np.all(np.isfinite(arr)):
+        got = "not numbers" if arr is None else f"shape {arr.shape}"
         raise UsageError(
-            f"task factory {spec!r}: theta0 must be finite with shape ({p},), got shape {arr.shape}"
+            f"task factory {spec!r}: its task's theta0 must be {p} finite numbers (shape "
+            f"({p},)), got {got}"
+            + (" with NaN or inf" if arr is not None and arr.shape == (p,) else "")
         )
     return arr.copy()
