@@ -40,6 +40,7 @@ from ._feature_map import FeatureMap, check_feature_map
 from ._jump import JumpTask, jump_success_rate, jump_task
 from ._linear_quadratic import LinearQuadraticTask, linear_quadratic_task
 from ._linear_quadratic_data import LinearQuadraticNoise, LinearQuadraticRollouts
+from ._optimum import Optimum
 from ._primitive_task import Batch, PrimitiveTask
 from ._requests import (
     REQUEST_TYPES,
@@ -77,6 +78,7 @@ __all__ = [
     "LinearQuadraticTask",
     "NoiselessCosts",
     "NoisyRollouts",
+    "Optimum",
     "ParameterRollouts",
     "PrimitiveTask",
     "Request",

@@ -67,6 +67,7 @@ from fepg.sde import SeedLike, root_seed
 from fepg.sde.checks import count, finite, finite_array, nonnegative, positive
 
 from ._linear_quadratic_data import LinearQuadraticNoise, LinearQuadraticRollouts
+from ._optimum import Optimum
 from ._primitive_task import Batch
 from ._requests import NoiselessCosts, NoisyRollouts, ParameterRollouts, StepCosts, StepRollouts
 
@@ -350,6 +351,19 @@ class LinearQuadraticTask:
             self.cost, bounds=(lo, hi), method="bounded", options={"xatol": 1e-12}
         )
         return float(res.x)
+
+    def optimum(self) -> Optimum:
+        """θ* = (k*,) and J* = J(k*): the closed-form optimum (:meth:`optimal_gain`).
+
+        Returns
+        -------
+        Optimum
+            ``theta`` (1,), ``cost`` J*, ``metric`` J* (the task's metric is its cost).
+        """
+        k = self.optimal_gain()
+        cost = float(self.cost(k))
+        return Optimum(theta=np.array([k]), cost=cost, metric=cost,
+                       how="exact: the minimiser of the closed-form J(k)")  # fmt: skip
 
     # -- rollouts -------------------------------------------------------------------------
 

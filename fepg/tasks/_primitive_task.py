@@ -30,6 +30,7 @@ from fepg.sde.checks import (
 from fepg.sde.checks import seed as check_seed
 from fepg.sde.executors import check_executor
 
+from ._optimum import Optimum, quadratic_optimum
 from ._requests import NoiselessCosts, NoisyRollouts, ParameterRollouts, StepCosts, StepRollouts
 
 __all__ = ["Batch", "PrimitiveTask"]
@@ -460,6 +461,34 @@ class PrimitiveTask:
         paths = Paths(t=self.t, x=x, u=None, noise=None, grid=self.t, method="euler")
         control = 0.5 * self.control_weight * self.duration * np.einsum("kp,kp->k", th, th)
         return self._state_cost(paths, k) + control
+
+    def optimum(self) -> Optimum:
+        """θ* and J*, the exact minimiser and minimum of :meth:`noiseless_cost`.
+
+        Given the phase the noiseless trajectory is affine in θ, so a state cost quadratic
+        in the states (the via point, a tracking error) plus the control cost makes the
+        noiseless cost an exact quadratic; it is identified from one batch of
+        :meth:`costs` (1 + P + P(P+1)/2 parameter vectors), checked on random points, and
+        minimised by one linear solve (twice: the second pass probes on the scale of the
+        first θ*, to keep the round-off small).
+
+        Returns
+        -------
+        Optimum
+            ``theta`` (P,), ``cost`` J*, ``metric`` (:meth:`noiseless_metric` at θ*).
+
+        Raises
+        ------
+        ValueError
+            The noiseless cost is not quadratic in θ (e.g. a coupling term or a state cost
+            that is not quadratic), or has no finite minimiser.
+        """
+        theta, _, _ = quadratic_optimum(self.costs, self.n_params, scale=1.0)
+        scale = max(1.0, float(np.abs(theta).max()) / 2)
+        theta, _, _ = quadratic_optimum(self.costs, self.n_params, scale=scale)
+        cost, metric = self.noiseless_summary(theta)
+        how = "exact: the noiseless cost is quadratic in θ (identified and minimised)"
+        return Optimum(theta=theta, cost=cost, metric=metric, how=how)
 
     def step_rollouts(self, thetas: ArrayLike, seed: SeedLike = None) -> StepCosts:
         """Per-step costs of one deterministic rollout per row of per-step parameters (PI2).
