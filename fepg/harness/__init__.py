@@ -16,13 +16,16 @@ over seeds (:func:`median_interval`).
   identical results.
 - :func:`tune`, :func:`evaluate`, :func:`table` / :func:`records`, :func:`targets`,
   :func:`plot`: the report of ``benchmarks/bench_family.py`` and of ``fepg compare``.
+- :func:`sweep`: any methods × their settings × seeds on any task (a user's own), on any
+  executor, through the same job function as :func:`run_job`; a :class:`SweepResult` of
+  records (CSV), learning curves with bands, a plot and a summary table.
 
 This layer imports :mod:`fepg.train`, :mod:`fepg.tasks` and the layers below; only the
 command line imports it.
 """
 
 from ._jobs import make_executor, run_job, run_jobs
-from ._plot import plot
+from ._plot import Curve, plot
 from ._registry import (
     BUDGETS,
     CHOSEN,
@@ -60,6 +63,7 @@ from ._stats import (
     to_threshold,
     tune,
 )
+from ._sweep import SweepResult, sweep, why_not
 
 __all__ = [
     "BUDGETS",
@@ -80,8 +84,10 @@ __all__ = [
     "THRESHOLD",
     "TUNING_SEEDS",
     "UNIT",
+    "Curve",
     "K",
     "Method",
+    "SweepResult",
     "evaluate",
     "fmt_rollouts",
     "fmt_used",
@@ -94,9 +100,11 @@ __all__ = [
     "run_job",
     "run_jobs",
     "setting_label",
+    "sweep",
     "table",
     "targets",
     "theta0",
     "to_threshold",
     "tune",
+    "why_not",
 ]

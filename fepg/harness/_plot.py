@@ -1,18 +1,146 @@
-"""The harness's learning curves: median and 25–75% band over the seeds, per task."""
+"""The harness's learning curves: median and 25–75% band over the seeds, per task
+(:func:`plot`), and a sweep's (:class:`Curve`, :func:`over_seeds`), drawn alike
+(:func:`draw_band`)."""
 
 from __future__ import annotations
 
 import pathlib
 from collections.abc import Sequence
 from os import PathLike
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from fepg.sde.files import atomic_file
 
 from ._registry import METHODS, TASK_LABELS, THRESHOLD, UNIT
 
-__all__ = ["plot"]
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+__all__ = ["Curve", "band_limits", "draw_band", "over_seeds", "plot"]
+
+
+class Curve(NamedTuple):
+    """A learning curve over seeds, on a common grid of rollouts.
+
+    Attributes
+    ----------
+    rollouts : ndarray, shape (M,)
+        The grid: every number of rollouts at which a seed's run recorded the metric.
+    median : ndarray, shape (M,)
+        The median over seeds of the metric in hand there (each run's value after its
+        last update within that many rollouts; a run that ended earlier keeps its last).
+    low, high : ndarray, shape (M,)
+        The band: the order statistics at and around the band's percentiles
+        (``numpy.percentile`` with ``method="lower"`` and ``"higher"``: no interpolation,
+        so a diverged seed's inf stays inf).
+    """
+
+    rollouts: np.ndarray
+    median: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+
+def band_limits(band: Any) -> tuple[float, float]:
+    """The percentiles of a band, checked: 0 <= low < 50 < high <= 100.
+
+    Parameters
+    ----------
+    band : (float, float)
+
+    Returns
+    -------
+    low, high : float
+    """
+    try:
+        low, high = (float(b) for b in band)
+    except (TypeError, ValueError):
+        raise ValueError(f"band must be two percentiles (low, high), got {band!r}") from None
+    if not 0.0 <= low < 50.0 < high <= 100.0:
+        raise ValueError(f"band must satisfy 0 <= low < 50 < high <= 100, got {band!r}")
+    return low, high
+
+
+def over_seeds(
+    runs: Sequence[tuple[np.ndarray, np.ndarray, float]],
+    band: tuple[float, float] = (25.0, 75.0),
+    *,
+    relative: bool = False,
+) -> Curve:
+    """The median and band over seeds of runs that recorded their metric at different points.
+
+    Parameters
+    ----------
+    runs : sequence of (used (U+1,), metrics (U+1,), seconds)
+        One run per seed (:func:`run_job`'s result): the experience before the first update
+        and after each, and the metric there.
+    band : (float, float)
+        The band's percentiles (:func:`band_limits`).
+    relative : bool
+        Each run's metric divided by its first value.
+
+    Returns
+    -------
+    Curve
+        On the grid of every point a run recorded, from the first at which every run has
+        a value.
+    """
+    low, high = band_limits(band)
+    grid = np.unique(np.concatenate([used for used, _, _ in runs]))
+    grid = grid[grid >= max(used[0] for used, _, _ in runs)]
+    values = []
+    for used, metrics, _ in runs:
+        held = np.asarray(metrics, dtype=float)
+        if relative:
+            held = held / held[0]
+        values.append(held[np.searchsorted(used, grid, side="right") - 1])  # the last update
+    return Curve(
+        grid,
+        np.median(values, axis=0),
+        np.percentile(values, low, axis=0, method="lower"),
+        np.percentile(values, high, axis=0, method="higher"),
+    )
+
+
+def draw_band(
+    ax: Axes,
+    x: ArrayLike,
+    median: ArrayLike,
+    low: ArrayLike,
+    high: ArrayLike,
+    *,
+    label: str,
+    style: str = "-",
+    step: bool = False,
+) -> Any:
+    """One learning curve with its band: the line of the median, the band shaded (15%).
+
+    Parameters
+    ----------
+    ax : Axes
+    x : array_like, shape (M,)
+        The experience at each point.
+    median, low, high : array_like, shape (M,)
+        The curve and its band there.
+    label : str
+        The line's legend label.
+    style : str
+        The line's format (``"-"``, ``"--"``).
+    step : bool
+        Draw steps (each value held until the next point) instead of straight segments.
+
+    Returns
+    -------
+    Line2D
+        The median's line.
+    """
+    (line,) = ax.plot(x, median, style, label=label, drawstyle="steps-post" if step else "default")
+    ax.fill_between(x, low, high, color=line.get_color(), alpha=0.15, lw=0,
+                    step="post" if step else None)  # fmt: skip
+    return line
 
 
 def plot(
@@ -57,9 +185,7 @@ def plot(
             used = rs[0][0][:n]
             q25, q50, q75 = np.percentile(ratio, [25, 50, 75], axis=0)
             style = "--" if METHODS[m].regime == "b" else "-"
-            (line,) = ax.plot(np.maximum(used, 1), q50, style, label=METHODS[m].label)
-            ax.fill_between(np.maximum(used, 1), q25, q75, color=line.get_color(), alpha=0.15,
-                            lw=0)  # fmt: skip
+            draw_band(ax, np.maximum(used, 1), q50, q25, q75, label=METHODS[m].label, style=style)
         ax.axhline(THRESHOLD, color="k", ls=":", lw=1)
         ax.set_yscale("log")
         if t == "arm":

@@ -7,15 +7,29 @@ harness chose on the tuning seeds 1001..1003 (``CHOSEN``, recorded in
 
 from __future__ import annotations
 
+import functools
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from fepg.gradients import PGPE, FreeEnergy, LikelihoodRatio
+from fepg.sde import SeedLike
 from fepg.tasks import arm_tracking, episodic_tracking, rhythmic_task, via_point_task
-from fepg.train import CEM, CMAES, PIBB, EpisodicREPS, ParameterGradient, PoWER
+from fepg.train import (
+    CEM,
+    CMAES,
+    PIBB,
+    EpisodicREPS,
+    FixedStep,
+    GradientDescent,
+    LineSearch,
+    ParameterGradient,
+    PoWER,
+)
 
 __all__ = [
     "BUDGETS",
@@ -131,6 +145,11 @@ def grid(**axes: Any) -> list[dict]:
 class Method:
     """How one method runs: its kind, its regime, and its grid of settings per task.
 
+    An episodic method (``"gradient"`` or ``"ask_tell"``) is a method factory
+    (``factory``) and a grid of settings per task: a job builds
+    ``factory(θ₀, **setting)`` (with ``seed=`` the job's seed where the factory takes
+    one), the same way :func:`fepg.harness.sweep` builds the methods of a user's sweep.
+
     Attributes
     ----------
     kind : str
@@ -141,13 +160,20 @@ class Method:
     regime : str
         ``"a"`` (own noisy rollouts only) or ``"b"`` (noiseless costs counted).
     make : object
-        Gradient: the estimator; ask/tell: ``(θ₀, setting, seed) -> method``; online:
-        ``"signed"`` or ``"model"``.
+        Gradient: the estimator; ask/tell: ``(θ₀, setting, seed) -> method``, the
+        factory called with the setting's keywords (made from ``factory`` when not
+        given); online: ``"signed"`` or ``"model"``.
     label : str
         The method's name in tables and figures (the key is its slug, as ``fepg run
         --method`` spells it).
     uses : str
         What the method learns from.
+    factory : callable or None
+        The method factory ``factory(theta0, **setting) -> fepg.train.Method`` of an
+        episodic method: ask/tell, given (a class or a ``functools.partial`` of one, with
+        K = 10 rollouts per update bound, taking ``seed``); gradient, made from the
+        estimator and the regime (``GradientDescent`` with ``FixedStep(step_size,
+        decay=0.1)`` in regime (a), ``LineSearch(step_size)`` in (b)). None online.
     """
 
     kind: str
@@ -156,6 +182,27 @@ class Method:
     make: object = None
     label: str = ""
     uses: str = "its own noisy rollouts"
+    factory: Callable[..., Any] | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind == "gradient" and self.factory is None:
+            made = functools.partial(_gradient_descent, self.make, line_search=self.regime == "b")
+            object.__setattr__(self, "factory", made)
+        elif self.kind == "ask_tell" and self.make is None and self.factory is not None:
+            object.__setattr__(self, "make", functools.partial(_with_setting, self.factory))
+
+    @property
+    def task_keys(self) -> tuple[str, ...]:
+        """The keys of a setting that configure the task, not the method.
+
+        A gradient method's ``exploration`` is the task's action-space σ
+        (``make_task(task, exploration)``); every other key goes to ``factory``.
+
+        Returns
+        -------
+        tuple of str
+        """
+        return ("exploration",) if self.kind == "gradient" else ()
 
     def applies(self, task: str) -> bool:
         """Whether the method runs on ``task`` (it has a grid for it).
@@ -170,6 +217,30 @@ class Method:
         bool
         """
         return task in self.grids
+
+
+def _gradient_descent(
+    estimator: Any, theta0: ArrayLike, *, step_size: float, line_search: bool = False
+) -> GradientDescent:
+    """The gradient methods' factory: K = 10 rollouts per update, ``FixedStep(step_size,
+    decay=0.1)`` or ``LineSearch(step_size)``."""
+    step = LineSearch(step_size) if line_search else FixedStep(step_size, decay=DECAY)
+    return GradientDescent(estimator, theta0, n_rollouts=K, step=step)
+
+
+def _pgpe(
+    theta0: ArrayLike, exploration: ArrayLike, *, step_size: float, seed: SeedLike = None
+) -> ParameterGradient:
+    """PGPE's factory: ``ParameterGradient(PGPE(), ...)`` with K = 10 rollouts per update."""
+    return ParameterGradient(PGPE(), theta0, exploration, step_size=step_size, n_rollouts=K,
+                             seed=seed)  # fmt: skip
+
+
+def _with_setting(
+    factory: Callable[..., Any], theta0: ArrayLike, setting: dict, seed: SeedLike
+) -> Any:
+    """``factory(θ₀, **setting, seed=seed)``: an ask/tell method's ``make``."""
+    return factory(theta0, **setting, seed=seed)
 
 
 _STD = {
@@ -211,25 +282,19 @@ METHODS = {
         uses="its own noisy rollouts and noiseless costs (counted)"),
     "pibb": Method("ask_tell", _per_task(
         lambda t: grid(exploration=_STD[t], covariance_update=("decay", "adapt"))),
-        make=lambda th, s, seed: PIBB(th, s["exploration"], n_rollouts=K,
-                                      covariance_update=s["covariance_update"], seed=seed)),
+        factory=functools.partial(PIBB, n_rollouts=K)),
     "cem": Method("ask_tell", _per_task(
         lambda t: grid(exploration=_STD[t], elite_fraction=(0.2, 0.5))),
-        make=lambda th, s, seed: CEM(th, s["exploration"], n_rollouts=K,
-                                     elite_fraction=s["elite_fraction"], seed=seed)),
+        factory=functools.partial(CEM, n_rollouts=K)),
     "cmaes": Method("ask_tell", _per_task(lambda t: grid(exploration=_STD6[t])),
-        make=lambda th, s, seed: CMAES(th, s["exploration"], n_rollouts=K, seed=seed)),
+        factory=functools.partial(CMAES, n_rollouts=K)),
     "reps": Method("ask_tell", _per_task(lambda t: grid(exploration=_STD[t], epsilon=(0.5, 1.0))),
-        make=lambda th, s, seed: EpisodicREPS(th, s["exploration"], n_rollouts=K,
-                                              epsilon=s["epsilon"], seed=seed)),
+        factory=functools.partial(EpisodicREPS, n_rollouts=K)),
     "power": Method("ask_tell", _per_task(
         lambda t: grid(exploration=_STD[t], std_update=("fixed", "adapt"))),
-        make=lambda th, s, seed: PoWER(th, s["exploration"], n_rollouts=K,
-                                       std_update=s["std_update"], seed=seed)),
+        factory=functools.partial(PoWER, n_rollouts=K)),
     "pgpe": Method("ask_tell", _per_task(
-        lambda t: grid(exploration=_PGPE_STD[t], step_size=_PGPE_STEP[t])),
-        make=lambda th, s, seed: ParameterGradient(
-            PGPE(), th, s["exploration"], step_size=s["step_size"], n_rollouts=K, seed=seed)),
+        lambda t: grid(exploration=_PGPE_STD[t], step_size=_PGPE_STEP[t])), factory=_pgpe),
     "pgsd": Method("online", {"arm": grid(step_size=(0.1, 0.2, 0.4, 0.8, 1.6, 3.2))},
         make="signed", uses="one noisy trajectory and the model's sign matrix S"),
     "true-gradient": Method("online",
