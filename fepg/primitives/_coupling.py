@@ -112,7 +112,7 @@ class VelocityLimit:
 
         C(y, \\dot y) = -k\\, (|\\dot y| - v_{max})_+ \\, \\dot y / |\\dot y|,
 
-    with |ẏ| the Euclidean speed over the DOFs.
+    with ‖ẏ‖ the Euclidean speed over the DOFs.
 
     Parameters
     ----------
