@@ -19,11 +19,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "binds",
     "boolean_mask",
     "count",
     "finite",
     "finite_array",
     "flag",
+    "method_problems",
     "nonnegative",
     "output_array",
     "parameters",
@@ -365,3 +367,63 @@ def output_array(
     if finite and not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} returned NaN or inf")
     return arr
+
+
+def binds(fn: Any, *args: Any) -> bool:
+    """Whether ``fn`` accepts these positional arguments (True when it cannot be told).
+
+    Parameters
+    ----------
+    fn : callable
+    *args
+        The positional arguments of the call.
+
+    Returns
+    -------
+    bool
+    """
+    import inspect
+
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return True
+    try:
+        sig.bind(*args)
+    except TypeError:
+        return False
+    return True
+
+
+def method_problems(obj: Any, specs: Any) -> tuple[list[str], bool]:
+    """What is wrong with an object's methods against a protocol's, one line each.
+
+    Parameters
+    ----------
+    obj : object
+        The object checked (a user's system, feature map, ...).
+    specs : iterable of (str, str, list of tuple)
+        ``(name, description, calls)``: the method's name, its signature as the message
+        shows it (``"step(t, s, u, xi) -> (K, n)"``), and argument tuples it must accept.
+
+    Returns
+    -------
+    problems : list of str
+        One line per missing, non-callable or ill-signed method.
+    ok : bool
+        Whether every method is there and accepts its calls.
+    """
+    import inspect
+
+    problems: list[str] = []
+    for attr, want, calls in specs:
+        fn = getattr(obj, attr, None)
+        if fn is None:
+            problems.append(f"missing method {want}")
+        elif not callable(fn):
+            problems.append(f"{attr} must be a method {want}, got {type(fn).__name__}")
+        elif not all(binds(fn, *a) for a in calls):
+            problems.append(
+                f"{attr} must accept {want.split(' -> ')[0]}, it is {attr}{inspect.signature(fn)}"
+            )
+    return problems, not problems

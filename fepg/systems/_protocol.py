@@ -6,14 +6,13 @@ which of its members an object lacks or gets wrong.
 
 from __future__ import annotations
 
-import inspect
 import numbers
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import flag
+from fepg.sde.checks import flag, method_problems
 
 __all__ = ["System", "check_system"]
 
@@ -122,19 +121,6 @@ def _integer(value: Any) -> bool:
     return isinstance(value, (numbers.Integral, np.integer)) and not isinstance(
         value, (bool, np.bool_)
     )
-
-
-def _binds(fn: Any, *args: Any) -> bool:
-    """Whether ``fn`` accepts these positional arguments (True when it cannot be told)."""
-    try:
-        sig = inspect.signature(fn)
-    except (TypeError, ValueError):
-        return True
-    try:
-        sig.bind(*args)
-    except TypeError:
-        return False
-    return True
 
 
 def _sizes(system: Any, problems: list[str]) -> tuple[float, int, int, int] | None:
@@ -271,23 +257,14 @@ def check_system(
     probe = flag(probe, "probe")
     problems: list[str] = []
     sizes = _sizes(system, problems)
-    methods_ok = True
-    for attr, want, args in (
-        ("step", _STEP, [(0.0, None, None, None), (0.0, None, None)]),
-        ("jacobians", _JACOBIANS, [(None, None, None, 0.0), (None, None)]),
-    ):
-        fn = getattr(system, attr, None)
-        if fn is None:
-            problems.append(f"missing method {want}")
-            methods_ok = False
-        elif not callable(fn):
-            problems.append(f"{attr} must be a method {want}, got {type(fn).__name__}")
-            methods_ok = False
-        elif not all(_binds(fn, *a) for a in args):
-            problems.append(
-                f"{attr} must accept {want.split(' -> ')[0]}, it is {attr}{inspect.signature(fn)}"
-            )
-            methods_ok = False
+    found, methods_ok = method_problems(
+        system,
+        (
+            ("step", _STEP, [(0.0, None, None, None), (0.0, None, None)]),
+            ("jacobians", _JACOBIANS, [(None, None, None, 0.0), (None, None)]),
+        ),
+    )
+    problems += found
     if probe and sizes is not None and methods_ok:
         problems += _probe(system, sizes, s, u)
     if problems:

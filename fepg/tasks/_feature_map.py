@@ -12,7 +12,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from fepg.sde.checks import count, flag
+from fepg.sde.checks import binds, count, flag, method_problems
 
 __all__ = ["FeatureMap", "check_feature_map"]
 
@@ -96,19 +96,6 @@ class FeatureMap(Protocol):
         ndarray, shape (d, n) or (K, d, n)
         """
         ...
-
-
-def _binds(fn: Any, *args: Any) -> bool:
-    """Whether ``fn`` accepts these positional arguments (True when it cannot be told)."""
-    try:
-        sig = inspect.signature(fn)
-    except (TypeError, ValueError):
-        return True
-    try:
-        sig.bind(*args)
-    except TypeError:
-        return False
-    return True
 
 
 def _output(value: Any, shape: tuple[Any, ...], call: str) -> tuple[NDArray | None, str | None]:
@@ -198,29 +185,22 @@ def check_feature_map(features: Any, *, probe: bool = True, n_states: int | None
     if not callable(features):
         problems.append("φ(t, s) -> (K, d): the object is not callable (it needs __call__)")
         members_ok = False
-    elif not _binds(features, 0.0, None):
+    elif not binds(features, 0.0, None):
         problems.append(f"__call__ must accept φ(t, s), it is {inspect.signature(features)}")
         members_ok = False
-    for attr, want, args in (
-        ("targets", "targets(t) -> s*(t): t (T,) -> (T, n)", [(0.0,)]),
+    found, ok = method_problems(
+        features,
         (
-            "state_jacobian",
-            "state_jacobian(t=0.0, s=None) -> ∂φ/∂s: (d, n), or (K, d, n) for t (K,), s (K, n)",
-            [(), (0.0, None)],
+            ("targets", "targets(t) -> s*(t): t (T,) -> (T, n)", [(0.0,)]),
+            (
+                "state_jacobian",
+                "state_jacobian(t=0.0, s=None) -> ∂φ/∂s: (d, n), or (K, d, n) for t (K,), s (K, n)",
+                [(), (0.0, None)],
+            ),
         ),
-    ):
-        fn = getattr(features, attr, None)
-        if fn is None:
-            problems.append(f"missing method {want}")
-            members_ok = False
-        elif not callable(fn):
-            problems.append(f"{attr} must be a method {want}, got {type(fn).__name__}")
-            members_ok = False
-        elif not all(_binds(fn, *a) for a in args):
-            problems.append(
-                f"{attr} must accept {want.split(' -> ')[0]}, it is {attr}{inspect.signature(fn)}"
-            )
-            members_ok = False
+    )
+    problems += found
+    members_ok = members_ok and ok
     varies = getattr(features, "state_jacobian_varies", False)
     if not isinstance(varies, (bool, np.bool_)):
         problems.append(
