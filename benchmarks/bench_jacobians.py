@@ -1,6 +1,6 @@
 """Exact Jacobians along a trajectory, and all multi-step products (``fepg.systems``).
 
-Target (DESIGN.md §6 set-up, PGSD paper §IV-A): for a 500-step trajectory of
+Target (the PGSD paper's §IV-A set-up): for a 500-step trajectory of
 the two-link arm (one 4 s lap of the reference at dt = 0.008 s), the one-step
 Jacobians ``A_t, B_t`` (one mapped CasADi call) and all ``H = 5`` products
 ``∂s_{t'}/∂u_t`` (numpy ``matmul`` over all t per horizon step) in < 50 ms.

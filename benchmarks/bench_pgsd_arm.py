@@ -1,4 +1,4 @@
-"""PGSD on the two-link arm (PGSD paper §IV-A, issue 5): online learning against baselines.
+"""PGSD on the two-link arm (PGSD paper §IV-A): online learning against baselines.
 
 Set-up: ``fepg.tasks.arm_tracking(start)``: ``TwoLinkArm()`` (two 1 kg, 1 m rods in the
 vertical plane, torque noise σ = 0.5 N m √s, dt = 0.008 s); the end effector follows
@@ -400,7 +400,7 @@ def main() -> None:
     n_steps = n_laps * LAP
     seeds = EVAL_SEEDS[:3] if args.quick else EVAL_SEEDS
     t_start = time.perf_counter()
-    print("# PGSD arm benchmark (PGSD paper §IV-A, issue 5)")
+    print("# PGSD arm benchmark (PGSD paper §IV-A)")
     print(
         f"date {datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')}, "
         f"Python {platform.python_version()}, numpy {np.__version__}, jobs {args.jobs}, "
@@ -547,7 +547,7 @@ def main() -> None:
     report_validation(jac, v, vh, q2, cond, len(trajectories))
 
     # -- targets -----------------------------------------------------------------------
-    print("\n## Issue-5 targets (PGSD)")
+    print("\n## Targets (PGSD)")
     pl, pe, pf, ptg, plqr = red["p_l"], red["p_e"], red["p_f"], red["ptg"], red["plqr"]
     rows = [
         (

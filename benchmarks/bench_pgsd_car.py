@@ -1,4 +1,4 @@
-"""PGSD on the RC car (PGSD paper §IV-B, issue 5): online learning from a PD controller.
+"""PGSD on the RC car (PGSD paper §IV-B): online learning from a PD controller.
 
 Set-up: ``fepg.tasks.car_tracking()``: ``RCCar()`` (dynamic bicycle, linear tyres, 1.5 kg,
 dt = 0.02 s, additive acceleration noise σ = (0.05, 0.05, 0.2)) on ``FigureEightTrack()``
@@ -39,7 +39,7 @@ mean final-lap cost (tracking + control) over the tuning seeds among the grid va
 that never diverged (divergence: a non-finite state or control, or a final-lap cost
 > 10x PD's).
 
-Target (issue 5): PGSD beats the PD controller's tracking cost eᵀQe by ≥ 30% within
+Target: PGSD beats the PD controller's tracking cost eᵀQe by ≥ 30% within
 about three laps, on every evaluation seed (reported: the reduction over lap 3 and over
 the final lap, min/median over seeds). Also reported: cost per lap (mean ± 95% t-interval
 over seeds), the sign-matrix validation (Theorem 1: ∂s_{t+h+1}/∂u_t = D (S + E_{t,h})
@@ -299,7 +299,7 @@ def main() -> None:
     seeds = EVAL_SEEDS[:3] if args.quick else EVAL_SEEDS
     grids = QUICK_GRIDS if args.quick else GRIDS
     t_start = time.perf_counter()
-    print("# PGSD RC-car benchmark (PGSD paper §IV-B, issue 5)")
+    print("# PGSD RC-car benchmark (PGSD paper §IV-B)")
     print(
         f"date {datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')}, "
         f"Python {platform.python_version()}, numpy {np.__version__}, jobs {args.jobs}, "
@@ -388,7 +388,7 @@ def main() -> None:
     print(f"  masked θ entries exactly zero after learning: {masked_zero}")
 
     # -- target ----------------------------------------------------------------------------
-    print("\n## Issue-5 target (PGSD, car)")
+    print("\n## Target (PGSD, car)")
     lap3 = min(3, n_laps) - 1
     r3, rf = red["PGSD"][:, lap3], red["PGSD"][:, -1]
     print(

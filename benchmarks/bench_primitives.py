@@ -16,7 +16,7 @@ gains α = 25, β = α/4 = 6.25, zero weights (θ = 0).
 - pydmps (``pip install pydmps``): one rollout, ``DMPs_discrete.rollout()``.
 
 Reported: the time per rollout (fepg: batch time / K) and the ratios peer / fepg,
-best of several interleaved repeats, against the targets of issue 12 §1: a single
+best of several interleaved repeats, against its targets: a single
 fepg rollout (K = 1) >= 10x faster than each peer's default, and >= 3000x per rollout
 at K = 1000. Before timing, the zero-weight rollouts are checked to end at the goal
 alike, the filter is checked against the step-by-step reference, and all three are

@@ -1,4 +1,4 @@
-"""Speed-up of ``fepg.sde.simulate`` on 2 worker processes, and its memory (issue 12 §3).
+"""Speed-up of ``fepg.sde.simulate`` on 2 worker processes, and its memory.
 
 10^6 paths x 1000 Euler steps of the 3-d OU model of ``bench_sde.py`` (``dx = -A x dt +
 C dw``, C additive), ``save_at="final"``, ``record_noise=False``, ``chunk_size=16384``

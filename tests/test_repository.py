@@ -141,9 +141,11 @@ CITATION = re.compile(r"DESIGN\.md|[Ii]ssue[ -]?[0-9]+")
 
 
 def shipped_text_files() -> list[Path]:
-    """Every text file of fepg/, notebooks/, docs/ (but docs/_build), README.md, CONTRIBUTING.md."""
+    """Every text file of fepg/, notebooks/, docs/ (but docs/_build), README.md, CONTRIBUTING.md,
+    and the benchmarks' README (included in the docs) and scripts."""
     skip = {"__pycache__", ".ipynb_checkpoints"}
-    paths = [ROOT / "README.md", ROOT / "CONTRIBUTING.md"]
+    paths = [ROOT / "README.md", ROOT / "CONTRIBUTING.md", ROOT / "benchmarks" / "README.md"]
+    paths += sorted((ROOT / "benchmarks").glob("*.py"))  # the docs include their README
     for top in ("fepg", "notebooks", "docs"):
         for path in sorted((ROOT / top).rglob("*")):
             rel = path.relative_to(ROOT).parts
