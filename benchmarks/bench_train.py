@@ -22,7 +22,8 @@ update, θ₀ = 0, the causal score (truncated at t*).
 (ii) Wall time of 1000 rollouts of training (the default estimator and line search,
     monitor=False) through fepg.train against a plain numpy loop written here: the
     Euler recursion of the point attractor for K paths, the score Σ_k Φ_k Φ_kᵀ Δw_k /
-    (σ |Φ_k|²) of the primitive's Girsanov score, the same free-energy weights and the same line search.
+    (σ |Φ_k|²) (the primitive's Girsanov score), the same free-energy weights and the
+    same line search.
     The loop draws its Brownian increments from the streams fepg uses (see
     ``reference_noise``), so both see the same noise; θ and the rollout counts are
     compared before timing. Target: fepg ≤ 1.3x the loop. Best of
