@@ -46,15 +46,19 @@ def test_serial_and_parallel_jobs_give_identical_results(family):
     np.testing.assert_array_equal(serial[5][0], [0, 100, 200, 300])  # online: every 100 steps
 
 
-def test_every_method_applies_to_its_tasks_with_six_settings(family):
+def test_every_method_has_the_same_number_of_configurations_and_k_is_tuned(family):
     for name, spec in family.METHODS.items():
         for task, settings in spec.grids.items():
             assert task in family.TASKS
-            assert len(settings) == 6, (name, task)  # the same tuning effort for everyone
+            assert len(settings) == family.N_CONFIGS == 12, (name, task)  # equal effort
+            if spec.kind != "online":  # every episodic method tunes its batch size K
+                assert {s["n_rollouts"] for s in settings} == set(family.BATCH_SIZES)
+                assert len({family.setting_label(s) for s in settings}) == 12
     gradient = {"free-energy-fixed", "likelihood-ratio-fixed", "pibb", "cem", "reps", "power",
                 "pgpe"}  # fmt: skip
     for name in gradient:
         assert set(family.METHODS[name].grids) == set(family.TASKS)
+    assert set(family.METHODS["pi2"].grids) == {"via-point", "rhythmic"}
 
 
 def test_the_order_statistic_interval_of_the_median(family):
@@ -73,6 +77,8 @@ def test_quick_mode_runs(tmp_path):
     assert proc.returncode == 0, proc.stderr
     text = out.read_text(encoding="utf-8")
     assert "regime (b)" in text.lower() and "## Targets" in text
+    assert "reached and kept" in text and "first reached" in text and "final gap to J*" in text
+    assert "| PI2 |" in text and "## Chosen settings" in text
     assert (tmp_path / "family_via_point.png").exists()
     assert (tmp_path / "family_rhythmic.png").exists()
     assert (tmp_path / "family_arm.png").exists()

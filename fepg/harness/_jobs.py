@@ -223,9 +223,9 @@ def run_job(job: tuple) -> tuple[np.ndarray, np.ndarray, float]:
 
     An episodic method is :func:`run_one` of ``make_task(task, **options)`` and the
     method's ``factory`` (the setting's ``Method.task_keys`` go to the task, the rest to
-    the factory, with the job's seed); PGSD and the true gradient learn online along one
-    trajectory of the arm (:func:`fepg.train.run_online`), θ recorded every
-    :data:`ONLINE_EVERY` steps.
+    the factory, with the job's seed and the task's ``Method.task_args``); PGSD and the
+    true gradient learn online along one trajectory of the arm
+    (:func:`fepg.train.run_online`), θ recorded every :data:`ONLINE_EVERY` steps.
 
     Parameters
     ----------
@@ -251,7 +251,11 @@ def run_job(job: tuple) -> tuple[np.ndarray, np.ndarray, float]:
     chosen = {k: v for k, v in setting.items() if k not in spec.task_keys}
     task = functools.partial(make_task, task_name, **options)
     unit = EPISODE if task_name == "arm" else 1
-    return run_one(task, spec.factory, chosen, seed, budget, unit=unit)
+    factory = spec.factory
+    if spec.task_args:  # e.g. PI2's n_steps: read from the job's task
+        probe = task()
+        factory = functools.partial(factory, **{k: getattr(probe, k) for k in spec.task_args})
+    return run_one(task, factory, chosen, seed, budget, unit=unit)
 
 
 def _online(spec, task_name, seed, setting, budget):

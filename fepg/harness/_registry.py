@@ -1,8 +1,18 @@
-"""The family harness's tasks, budgets and method registry (tuning grids, tuned settings).
+"""The family harness's tasks, budgets, targets and method registry (grids, tuned settings).
 
-Every method has a grid of 6 settings per task (``Method.grids``) and the setting the
-harness chose on the tuning seeds 1001..1003 (``CHOSEN``, recorded in
-``benchmarks/results/bench_family.txt``, the "chosen" column).
+Every method has a grid of :data:`N_CONFIGS` = 12 settings per task (``Method.grids``):
+an episodic method 3 values of its own setting × the batch size K ∈ :data:`BATCH_SIZES`
+(``n_rollouts``, rollouts per update), an online method 12 step sizes. ``CHOSEN`` holds the
+settings the harness chose on the tuning seeds 1001..1003 in its last full run (recorded in
+``benchmarks/results/bench_family.txt``, the "chosen" column; that run tuned at K = 10, so
+its entries carry no ``n_rollouts`` and mean K = 10). A method without a ``CHOSEN`` entry
+for a task (PI2 until a full run tunes it) is ranked by ``bench_family.py`` but not listed
+by ``fepg compare``.
+
+The targets (:data:`TARGET`): on the via-point and rhythmic tasks the attainable optimum is
+known (``task.optimum()``), so a run's progress is measured against it, the metric m*
+at the cost's minimiser θ* (:func:`optimum_metric`); the arm has no known optimum and
+keeps the relative target m ≤ τ m(θ₀).
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ from fepg.tasks import arm_tracking, episodic_tracking, rhythmic_task, via_point
 from fepg.train import (
     CEM,
     CMAES,
+    PI2,
     PIBB,
     EpisodicREPS,
     FixedStep,
@@ -32,6 +43,7 @@ from fepg.train import (
 )
 
 __all__ = [
+    "BATCH_SIZES",
     "BUDGETS",
     "CHOSEN",
     "DECAY",
@@ -40,11 +52,12 @@ __all__ = [
     "HAVE_CMA",
     "LOOSE",
     "METHODS",
+    "N_CONFIGS",
     "ONLINE_EVERY",
     "ONLINE_STEPS",
     "QUICK_BUDGETS",
     "QUICK_ONLINE_STEPS",
-    "REFERENCE",
+    "TARGET",
     "TASKS",
     "TASK_LABELS",
     "THRESHOLD",
@@ -54,14 +67,17 @@ __all__ = [
     "Method",
     "grid",
     "make_task",
+    "optimum_metric",
     "setting_label",
     "theta0",
 ]
 
-K = 10  # rollouts per update, every episodic method
+K = 10  # rollouts per update of a setting that does not name n_rollouts (CHOSEN's)
+BATCH_SIZES = (3, 5, 10, 20)  # the tuned batch sizes K (n_rollouts) of every episodic method
+N_CONFIGS = 12  # tuning configurations per method and task, every method alike
 DECAY = 0.1  # FixedStep decay of the gradient methods: α_i = α / (1 + 0.1 i)
-THRESHOLD = 0.01  # "to 99%": the noiseless metric at most 1% of its value at θ₀
-LOOSE = 0.1  # "to 90%"
+THRESHOLD = 0.01  # the strict target: within 1% of the attainable improvement (or of m(θ₀))
+LOOSE = 0.1  # the loose target: within 10%
 TUNING_SEEDS = (1001, 1002, 1003)
 EVAL_SEEDS = tuple(range(10))
 TASKS = ("via-point", "rhythmic", "arm")  # the slugs of fepg run and fepg compare
@@ -73,9 +89,9 @@ UNIT = {"via-point": "rollouts", "rhythmic": "rollouts", "arm": "steps"}
 BUDGETS = {"via-point": 1000, "rhythmic": 2000, "arm": 300 * EPISODE}
 QUICK_BUDGETS = {"via-point": 300, "rhythmic": 300, "arm": 40 * EPISODE}
 ONLINE_STEPS, QUICK_ONLINE_STEPS, ONLINE_EVERY = 5000, 1000, 100
-# context, not pass/fail: a reference implementation of regime (a), K = 10, on a 0.5 s
-# version of the via-point task (ours is 1 s): median rollouts to 99%
-REFERENCE = {"free-energy-fixed": 40, "pibb": 50, "cmaes": 60}
+# what a task's targets are measured against: "optimum" (m − m* ≤ τ (m(θ₀) − m*), m* the
+# metric at the task's exact optimum) or "relative" (m ≤ τ m(θ₀): no known optimum)
+TARGET = {"via-point": "optimum", "rhythmic": "optimum", "arm": "relative"}
 
 try:
     import cma  # noqa: F401
@@ -108,6 +124,27 @@ def make_task(name: str, exploration: float | None = None) -> Any:
     if name == "arm":
         return episodic_tracking(arm_tracking("pd"), n_rollouts=K, **options)
     raise ValueError(f"unknown task {name!r}; expected one of {TASKS}")
+
+
+@functools.cache
+def optimum_metric(name: str) -> float | None:
+    """m*, the task's noiseless metric at its exact optimum θ*, computed once per process.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`TASKS`.
+
+    Returns
+    -------
+    float or None
+        ``make_task(name).optimum().metric`` where :data:`TARGET` says ``"optimum"`` (θ*
+        minimises the noiseless cost, so a run may end with a metric below m*); None for a
+        task without a known optimum (the arm).
+    """
+    if TARGET[name] != "optimum":
+        return None
+    return float(make_task(name).optimum().metric)
 
 
 def theta0(task: Any) -> np.ndarray:
@@ -171,9 +208,13 @@ class Method:
     factory : callable or None
         The method factory ``factory(theta0, **setting) -> fepg.train.Method`` of an
         episodic method: ask/tell, given (a class or a ``functools.partial`` of one, with
-        K = 10 rollouts per update bound, taking ``seed``); gradient, made from the
-        estimator and the regime (``GradientDescent`` with ``FixedStep(step_size,
-        decay=0.1)`` in regime (a), ``LineSearch(step_size)`` in (b)). None online.
+        K = 10 rollouts per update bound, which a setting's ``n_rollouts`` overrides,
+        taking ``seed``); gradient, made from the estimator and the regime
+        (``GradientDescent`` with ``FixedStep(step_size, decay=0.1)`` in regime (a),
+        ``LineSearch(step_size)`` in (b)). None online.
+    task_args : tuple of str
+        Attributes of the job's task passed to ``factory`` as keywords of the same name
+        (PI2's ``n_steps``).
     """
 
     kind: str
@@ -183,6 +224,7 @@ class Method:
     label: str = ""
     uses: str = "its own noisy rollouts"
     factory: Callable[..., Any] | None = None
+    task_args: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.kind == "gradient" and self.factory is None:
@@ -220,20 +262,30 @@ class Method:
 
 
 def _gradient_descent(
-    estimator: Any, theta0: ArrayLike, *, step_size: float, line_search: bool = False
+    estimator: Any,
+    theta0: ArrayLike,
+    *,
+    step_size: float,
+    n_rollouts: int = K,
+    line_search: bool = False,
 ) -> GradientDescent:
-    """The gradient methods' factory: K = 10 rollouts per update, ``FixedStep(step_size,
-    decay=0.1)`` or ``LineSearch(step_size)``."""
+    """The gradient methods' factory: K rollouts per update (10 unless given),
+    ``FixedStep(step_size, decay=0.1)`` or ``LineSearch(step_size)``."""
     step = LineSearch(step_size) if line_search else FixedStep(step_size, decay=DECAY)
-    return GradientDescent(estimator, theta0, n_rollouts=K, step=step)
+    return GradientDescent(estimator, theta0, n_rollouts=n_rollouts, step=step)
 
 
 def _pgpe(
-    theta0: ArrayLike, exploration: ArrayLike, *, step_size: float, seed: SeedLike = None
+    theta0: ArrayLike,
+    exploration: ArrayLike,
+    *,
+    step_size: float,
+    n_rollouts: int = K,
+    seed: SeedLike = None,
 ) -> ParameterGradient:
-    """PGPE's factory: ``ParameterGradient(PGPE(), ...)`` with K = 10 rollouts per update."""
-    return ParameterGradient(PGPE(), theta0, exploration, step_size=step_size, n_rollouts=K,
-                             seed=seed)  # fmt: skip
+    """PGPE's factory: ``ParameterGradient(PGPE(), ...)``, K rollouts per update (10)."""
+    return ParameterGradient(PGPE(), theta0, exploration, step_size=step_size,
+                             n_rollouts=n_rollouts, seed=seed)  # fmt: skip
 
 
 def _with_setting(
@@ -242,75 +294,6 @@ def _with_setting(
     """``factory(θ₀, **setting, seed=seed)``: an ask/tell method's ``make``."""
     return factory(theta0, **setting, seed=seed)
 
-
-_STD = {
-    "via-point": (100.0, 300.0, 1000.0),
-    "rhythmic": (10.0, 30.0, 100.0),
-    "arm": (0.3, 1.0, 3.0),
-}
-_STD6 = {"via-point": (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0),
-         "rhythmic": (3.0, 10.0, 30.0, 100.0, 300.0, 1000.0),
-         "arm": (0.1, 0.3, 1.0, 3.0, 10.0, 30.0)}  # fmt: skip
-_EXPLORATION = {"via-point": (5.0, 15.0), "rhythmic": (1.5, 5.0), "arm": (0.5, 2.0)}
-_FIXED_STEP = {"via-point": (5.0, 15.0, 45.0), "rhythmic": (1e4, 3e4, 1e5),
-               "arm": (0.1, 0.3, 1.0)}  # fmt: skip
-_SEARCH_STEP = {"via-point": (30.0, 100.0, 300.0), "rhythmic": (10.0, 30.0, 100.0),
-                "arm": (0.1, 0.3, 1.0)}  # fmt: skip
-_PGPE_STD = {"via-point": (100.0, 300.0), "rhythmic": (10.0, 30.0), "arm": (0.3, 1.0)}
-_PGPE_STEP = {"via-point": (0.3, 1.0, 3.0), "rhythmic": (300.0, 1000.0, 3000.0),
-              "arm": (1.0, 10.0, 100.0)}  # fmt: skip
-
-
-def _per_task(make_grid, tasks=TASKS):
-    return {t: make_grid(t) for t in tasks}
-
-
-_FE = FreeEnergy(rho=1.0, rho_scale="range")
-_LR = LikelihoodRatio()
-METHODS = {
-    "free-energy-fixed": Method("gradient", _per_task(
-        lambda t: grid(exploration=_EXPLORATION[t], step_size=_FIXED_STEP[t])), make=_FE),
-    "likelihood-ratio-fixed": Method("gradient", _per_task(
-        lambda t: grid(exploration=_EXPLORATION[t], step_size=_FIXED_STEP[t])), make=_LR),
-    "free-energy-line-search": Method("gradient", _per_task(
-        lambda t: grid(exploration=_EXPLORATION[t], step_size=_SEARCH_STEP[t]),
-        ("via-point", "rhythmic")), regime="b", make=_FE,
-        uses="its own noisy rollouts and noiseless costs (counted)"),
-    "likelihood-ratio-line-search": Method("gradient", _per_task(
-        lambda t: grid(exploration=_EXPLORATION[t], step_size=_SEARCH_STEP[t]),
-        ("via-point", "rhythmic")), regime="b", make=_LR,
-        uses="its own noisy rollouts and noiseless costs (counted)"),
-    "pibb": Method("ask_tell", _per_task(
-        lambda t: grid(exploration=_STD[t], covariance_update=("decay", "adapt"))),
-        factory=functools.partial(PIBB, n_rollouts=K)),
-    "cem": Method("ask_tell", _per_task(
-        lambda t: grid(exploration=_STD[t], elite_fraction=(0.2, 0.5))),
-        factory=functools.partial(CEM, n_rollouts=K)),
-    "cmaes": Method("ask_tell", _per_task(lambda t: grid(exploration=_STD6[t])),
-        factory=functools.partial(CMAES, n_rollouts=K)),
-    "reps": Method("ask_tell", _per_task(lambda t: grid(exploration=_STD[t], epsilon=(0.5, 1.0))),
-        factory=functools.partial(EpisodicREPS, n_rollouts=K)),
-    "power": Method("ask_tell", _per_task(
-        lambda t: grid(exploration=_STD[t], std_update=("fixed", "adapt"))),
-        factory=functools.partial(PoWER, n_rollouts=K)),
-    "pgpe": Method("ask_tell", _per_task(
-        lambda t: grid(exploration=_PGPE_STD[t], step_size=_PGPE_STEP[t])), factory=_pgpe),
-    "pgsd": Method("online", {"arm": grid(step_size=(0.1, 0.2, 0.4, 0.8, 1.6, 3.2))},
-        make="signed", uses="one noisy trajectory and the model's sign matrix S"),
-    "true-gradient": Method("online",
-        {"arm": grid(step_size=(50.0, 100.0, 200.0, 400.0, 800.0, 1600.0))}, make="model",
-        uses="one noisy trajectory and the model's exact Jacobians"),
-}  # fmt: skip
-_LABELS = {
-    "free-energy-fixed": "free energy", "likelihood-ratio-fixed": "likelihood ratio",
-    "free-energy-line-search": "free energy, line search",
-    "likelihood-ratio-line-search": "likelihood ratio, line search", "pibb": "PI^BB",
-    "cem": "CEM", "cmaes": "CMA-ES", "reps": "REPS", "power": "PoWER", "pgpe": "PGPE",
-    "pgsd": "PGSD (online)", "true-gradient": "true gradient (online)",
-}  # fmt: skip
-METHODS = {slug: replace(m, label=_LABELS[slug]) for slug, m in METHODS.items()}
-if not HAVE_CMA:
-    del METHODS["cmaes"]
 
 # the "chosen" column of benchmarks/results/bench_family.txt (tuned on seeds 1001..1003,
 # full budgets, 2026-12-16): each method's default setting where the harness is not re-tuned
@@ -352,6 +335,108 @@ _CHOSEN = {
         "true-gradient": {"step_size": 400.0},
     },
 }
+
+_STD = {
+    "via-point": (100.0, 300.0, 1000.0),
+    "rhythmic": (10.0, 30.0, 100.0),
+    "arm": (0.3, 1.0, 3.0),
+}
+_CMA_STD = {"via-point": (30.0, 100.0, 300.0), "rhythmic": (3.0, 10.0, 30.0),
+            "arm": (0.3, 1.0, 3.0)}  # fmt: skip
+_PI2_STD = {"via-point": (100.0, 300.0, 1000.0), "rhythmic": (30.0, 100.0, 300.0)}
+_FIXED_STEP = {"via-point": (5.0, 15.0, 45.0), "rhythmic": (1e4, 3e4, 1e5),
+               "arm": (0.1, 0.3, 1.0)}  # fmt: skip
+_SEARCH_STEP = {"via-point": (30.0, 100.0, 300.0), "rhythmic": (10.0, 30.0, 100.0),
+                "arm": (0.1, 0.3, 1.0)}  # fmt: skip
+_PGPE_STEP = {"via-point": (0.3, 1.0, 3.0), "rhythmic": (300.0, 1000.0, 3000.0),
+              "arm": (1.0, 10.0, 100.0)}  # fmt: skip
+_PRIMITIVE_TASKS = ("via-point", "rhythmic")
+
+
+def _factor_sqrt2(first: float) -> tuple[float, ...]:
+    """12 step sizes on a factor-√2 grid from ``first`` (3 significant digits)."""
+    return tuple(float(f"{first * 2 ** (i / 2):.3g}") for i in range(N_CONFIGS))
+
+
+def _tuned(slug: str, own: dict, fixed: tuple[str, ...] = (), tasks=TASKS) -> dict:
+    """A method's grid per task: 3 values of its own setting × K ∈ BATCH_SIZES.
+
+    ``own`` maps the setting's name to its 3 values per task; ``fixed`` names the options
+    held at the value the previous full tuning (6 settings at K = 10, ``_CHOSEN``) chose.
+    """
+    out = {}
+    for t in tasks:
+        held = {k: _CHOSEN[t][slug][k] for k in fixed}
+        axes = {**{k: v[t] for k, v in own.items()}, **{k: (v,) for k, v in held.items()}}
+        out[t] = grid(**axes, n_rollouts=BATCH_SIZES)
+    return out
+
+
+def _two_elites(grids: dict) -> dict:
+    """CEM's grids with at least 2 elites per update: elite_fraction ≥ 2 / K (at K = 3 and 5
+    a fraction of 0.2 keeps one elite, whose covariance is 0: CEM refuses it)."""
+    return {t: [{**s, "elite_fraction": max(s["elite_fraction"], 2 / s["n_rollouts"])}
+                for s in settings] for t, settings in grids.items()}  # fmt: skip
+
+
+def _pi2(
+    theta0: ArrayLike,
+    exploration: ArrayLike,
+    *,
+    n_steps: int,
+    n_rollouts: int = K,
+    seed: SeedLike = None,
+) -> PI2:
+    """PI2's factory: ``PI2(θ₀, exploration, n_steps, n_rollouts=K, seed=seed)``, the task's
+    ``n_steps`` passed by the job (``Method.task_args``), PI2's defaults otherwise."""
+    return PI2(theta0, exploration, n_steps, n_rollouts=n_rollouts, seed=seed)
+
+
+_FE = FreeEnergy(rho=1.0, rho_scale="range")
+_LR = LikelihoodRatio()
+_SEARCH_USES = "its own noisy rollouts and noiseless costs (counted)"
+METHODS = {
+    "free-energy-fixed": Method("gradient", _tuned("free-energy-fixed",
+        {"step_size": _FIXED_STEP}, ("exploration",)), make=_FE),
+    "likelihood-ratio-fixed": Method("gradient", _tuned("likelihood-ratio-fixed",
+        {"step_size": _FIXED_STEP}, ("exploration",)), make=_LR),
+    "free-energy-line-search": Method("gradient", _tuned("free-energy-line-search",
+        {"step_size": _SEARCH_STEP}, ("exploration",), _PRIMITIVE_TASKS), regime="b",
+        make=_FE, uses=_SEARCH_USES),
+    "likelihood-ratio-line-search": Method("gradient", _tuned("likelihood-ratio-line-search",
+        {"step_size": _SEARCH_STEP}, ("exploration",), _PRIMITIVE_TASKS), regime="b",
+        make=_LR, uses=_SEARCH_USES),
+    "pibb": Method("ask_tell", _tuned("pibb", {"exploration": _STD}, ("covariance_update",)),
+        factory=functools.partial(PIBB, n_rollouts=K)),
+    "pi2": Method("ask_tell", _tuned("pi2", {"exploration": _PI2_STD}, (), _PRIMITIVE_TASKS),
+        factory=_pi2, task_args=("n_steps",),
+        uses="its own noisy rollouts, each step's cost (step_rollouts)"),
+    "cem": Method("ask_tell", _two_elites(_tuned("cem", {"exploration": _STD},
+        ("elite_fraction",))), factory=functools.partial(CEM, n_rollouts=K)),
+    "cmaes": Method("ask_tell", _tuned("cmaes", {"exploration": _CMA_STD}),
+        factory=functools.partial(CMAES, n_rollouts=K)),
+    "reps": Method("ask_tell", _tuned("reps", {"exploration": _STD}, ("epsilon",)),
+        factory=functools.partial(EpisodicREPS, n_rollouts=K)),
+    "power": Method("ask_tell", _tuned("power", {"exploration": _STD}, ("std_update",)),
+        factory=functools.partial(PoWER, n_rollouts=K)),
+    "pgpe": Method("ask_tell", _tuned("pgpe", {"step_size": _PGPE_STEP}, ("exploration",)),
+        factory=_pgpe),
+    "pgsd": Method("online", {"arm": grid(step_size=_factor_sqrt2(0.1))},
+        make="signed", uses="one noisy trajectory and the model's sign matrix S"),
+    "true-gradient": Method("online", {"arm": grid(step_size=_factor_sqrt2(50.0))},
+        make="model", uses="one noisy trajectory and the model's exact Jacobians"),
+}  # fmt: skip
+_LABELS = {
+    "free-energy-fixed": "free energy", "likelihood-ratio-fixed": "likelihood ratio",
+    "free-energy-line-search": "free energy, line search",
+    "likelihood-ratio-line-search": "likelihood ratio, line search", "pibb": "PI^BB",
+    "pi2": "PI2", "cem": "CEM", "cmaes": "CMA-ES", "reps": "REPS", "power": "PoWER",
+    "pgpe": "PGPE", "pgsd": "PGSD (online)", "true-gradient": "true gradient (online)",
+}  # fmt: skip
+METHODS = {slug: replace(m, label=_LABELS[slug]) for slug, m in METHODS.items()}
+if not HAVE_CMA:
+    del METHODS["cmaes"]
+
 CHOSEN = {(m, t): s for t, by in _CHOSEN.items() for m, s in by.items() if m in METHODS}
 
 
