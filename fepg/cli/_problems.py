@@ -46,6 +46,9 @@ class Outcome:
         More lines for the summary (indented, joined by newlines), or "".
     extra : dict
         Further entries of ``history.json``.
+    n_free : int or None
+        How many entries of θ are free where a mask fixes the others at zero (the car's
+        :attr:`~fepg.tasks.TrackingTask.mask`); None when every entry is free.
     """
 
     history: dict
@@ -61,6 +64,7 @@ class Outcome:
     at_end: str = "learned"
     note: str = ""
     extra: dict = field(default_factory=dict)
+    n_free: int | None = None
 
 
 @dataclass
@@ -268,7 +272,7 @@ def _online(task_name: str, slug: str, recipe: Recipe, n_steps: int, seed: int) 
             (edges[1:].astype(float), y, "steps (one trajectory)",
              "tracking cost eᵀQe, mean per 100 steps", True),
             partial(plot_tracking_laps, task, task.theta0, result.theta, n_steps=lap, seed=seed),
-            n_steps,
+            n_steps, n_free=None if task.mask is None else int(np.count_nonzero(task.mask)),
         )  # fmt: skip
 
     # per step the loop keeps the state, control, noise and θ of the step, the per-update θ

@@ -165,6 +165,13 @@ def run_command(args: argparse.Namespace) -> int:
         return _run_and_write(args)
 
 
+def _parameters(size: int, n_free: int | None) -> str:
+    """``"P parameters"``, or the free count first where a mask fixes the rest at zero."""
+    if n_free is None or n_free == size:
+        return f"{size} parameters"
+    return f"{n_free} free parameters ({size} with the fixed zeros)"
+
+
 def _run_and_write(args: argparse.Namespace) -> int:
     """Train, write the outputs, print the summary (with the folder's lock held)."""
     import matplotlib
@@ -221,7 +228,7 @@ def _run_and_write(args: argparse.Namespace) -> int:
         f"  settings: {', '.join(f'{k} {v}' for k, v in recipe.settings.items()) or 'defaults'}",
         f"  {outcome.metric_name}: {outcome.initial_metric:.4g} {outcome.at_start} -> "
         f"{outcome.final_metric:.4g} {outcome.at_end} (ratio {ratio:.3g})",
-        f"  θ: {np.asarray(outcome.theta).size} parameters, |θ| = "
+        f"  θ: {_parameters(np.asarray(outcome.theta).size, outcome.n_free)}, |θ| = "
         f"{np.linalg.norm(outcome.theta):.4g}",
         *([f"  {outcome.note}"] if outcome.note else []),
         f"wrote {out}/: {', '.join(figures)}, history.json, history.csv, theta.npz"
