@@ -190,7 +190,11 @@ def _family(task_name: str, recipe: Recipe, budget: int, seed: int) -> Problem:
     if spec.kind == "gradient":
         step = (LineSearch(setting["step_size"]) if spec.regime == "b"
                 else FixedStep(setting["step_size"], decay=DECAY))  # fmt: skip
-        method = GradientDescent(spec.make, theta0, n_rollouts=K, step=step)
+        extra = set(setting) - {"step_size", "exploration", "n_rollouts"}
+        if extra:  # a recorded setting this runner would not honour: refuse, never ignore
+            raise ValueError(f"{recipe.harness}: setting keys {sorted(extra)} are not supported")
+        method = GradientDescent(spec.make, theta0, n_rollouts=int(setting.get("n_rollouts", K)),
+                                 step=step)  # fmt: skip
     else:
         method = spec.make(theta0, setting, seed)
     per = EPISODE if name == "arm" else 1
