@@ -194,10 +194,12 @@ def test_pi2_runs_as_a_harness_job(task, exploration, budget):
     np.testing.assert_array_equal(again[1], metrics)  # seeded: the same run
 
 
-def test_pi2_has_no_tuned_setting_yet_and_the_recorded_ones_stay_at_k_10():
-    assert "pi2" in METHODS and not any(m == "pi2" for m, _ in CHOSEN)
-    assert not any("n_rollouts" in setting for setting in CHOSEN.values())  # measured at K = 10
-    assert harness.K == 10
+def test_every_tuned_episodic_setting_names_its_batch_size_and_pi2_is_tuned():
+    # the last full run tuned K for every episodic method: each CHOSEN entry records it
+    assert ("pi2", "via-point") in CHOSEN and ("pi2", "rhythmic") in CHOSEN
+    for (m, _), setting in CHOSEN.items():
+        if METHODS[m].kind != "online":
+            assert setting["n_rollouts"] in harness.BATCH_SIZES, m
 
 
 def test_no_unsourced_reference_figures_remain():

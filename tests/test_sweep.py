@@ -27,6 +27,7 @@ from fepg.harness import (
     grid,
     make_task,
     run_job,
+    setting_label,
     sweep,
     theta0,
 )
@@ -279,7 +280,7 @@ def test_the_harness_jobs_and_a_sweep_of_its_factories_give_the_same_numbers():
     method = PIBB(
         theta0(task),
         setting["exploration"],
-        n_rollouts=10,
+        n_rollouts=setting["n_rollouts"],
         covariance_update=setting["covariance_update"],
         seed=1,
     )
@@ -293,7 +294,7 @@ def test_the_harness_jobs_and_a_sweep_of_its_factories_give_the_same_numbers():
         seeds=[1],
         max_rollouts=40,
     )
-    ((u, m, _),) = swept.runs["pibb", "exploration 300, covariance_update decay"]
+    ((u, m, _),) = swept.runs["pibb", setting_label(setting)]
     np.testing.assert_array_equal(u, used)
     np.testing.assert_array_equal(m, metrics)
     # a gradient method: the setting's exploration is the task's, the step the method's
@@ -303,7 +304,7 @@ def test_the_harness_jobs_and_a_sweep_of_its_factories_give_the_same_numbers():
     method = GradientDescent(
         FreeEnergy(rho=1.0, rho_scale="range"),
         theta0(task),
-        n_rollouts=10,
+        n_rollouts=setting["n_rollouts"],
         step=FixedStep(setting["step_size"], decay=0.1),
     )
     result = optimize(method, task, max_rollouts=30, seed=2, monitor=False)

@@ -92,7 +92,7 @@ def _compare(args: argparse.Namespace, slugs: list[str], budget: int | None) -> 
     print(
         f"fepg compare {args.task}: {', '.join(slugs)} on seeds 0..{args.seeds - 1}, budget "
         f"{budgets[name]} {UNIT[name]}; settings: the tuned ones recorded in "
-        "benchmarks/results/bench_family.txt (chosen column), not re-tuned",
+        "benchmarks/results/bench_family.txt (Chosen settings), not re-tuned",
         flush=True,
     )
     from fepg.harness import run_jobs

@@ -195,8 +195,9 @@ def _family(task_name: str, recipe: Recipe, budget: int, seed: int) -> Problem:
             raise ValueError(f"{recipe.harness}: setting keys {sorted(extra)} are not supported")
         method = GradientDescent(spec.make, theta0, n_rollouts=int(setting.get("n_rollouts", K)),
                                  step=step)  # fmt: skip
-    else:
-        method = spec.make(theta0, setting, seed)
+    else:  # the task's attributes the method needs (PI2's n_steps), as the harness's jobs
+        method = spec.make(theta0, {**setting, **{k: getattr(task, k) for k in spec.task_args}},
+                           seed)  # fmt: skip
     per = EPISODE if name == "arm" else 1
     sizes = _episodic_sizes(method, np.size(theta0))
     if name != "arm":

@@ -14,7 +14,10 @@ from numpy.typing import ArrayLike
 
 from fepg.sde.files import atomic_file
 
-from ._registry import METHODS, TASK_LABELS, THRESHOLD, UNIT
+from ._registry import METHODS, TASK_LABELS, THRESHOLD, UNIT, optimum_metric
+
+_FLOOR = 1e-12
+"""The smallest gap drawn on the log scale (a run may end at or just below m*)."""
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -146,7 +149,9 @@ def draw_band(
 def plot(
     runs: dict, budgets: dict, folder: str | PathLike, tasks: Sequence[str]
 ) -> list[pathlib.Path]:
-    """Write ``family_<task>.png`` per task: every method's median metric ratio and band.
+    """Write ``family_<task>.png`` per task: every method's median gap to the optimum and band.
+
+    The gap is (m − m*) / (m(θ₀) − m*) where the task's optimum m* is known, m / m(θ₀) else.
 
     Parameters
     ----------
@@ -181,7 +186,9 @@ def plot(
             rs = runs[m, t]
             n_seeds = len(rs)
             n = min(len(x) for _, x, _ in rs)
-            ratio = np.array([x[:n] / x[0] for _, x, _ in rs])
+            best = optimum_metric(t) or 0.0  # m*: the gap to the optimum where it is known
+            gap = np.array([(x[:n] - best) / (x[0] - best) for _, x, _ in rs])
+            ratio = np.maximum(gap, _FLOOR)  # a run can end a hair below m*: shown at the floor
             used = rs[0][0][:n]
             q25, q50, q75 = np.percentile(ratio, [25, 50, 75], axis=0)
             style = "--" if METHODS[m].regime == "b" else "-"
@@ -191,9 +198,10 @@ def plot(
         if t == "arm":
             ax.set_xscale("log")
         ax.set_xlim(1 if t == "arm" else 0, budgets[t])
-        how = "episodes of 500 steps; PGSD online" if t == "arm" else "K = 10 per update"
+        how = "episodes of 500 steps; PGSD online" if t == "arm" else "K tuned per method"
         ax.set_xlabel(f"{UNIT[t]} ({how})")
-        ax.set_ylabel("noiseless metric / metric at θ₀")
+        ax.set_ylabel("noiseless metric / metric at θ₀" if optimum_metric(t) is None
+                      else "noiseless metric's gap to m*, (m − m*) / (m(θ₀) − m*)")  # fmt: skip
         ax.set_title(f"{TASK_LABELS[t]}: median and 25–75% band over {n_seeds} seeds "
                      "(solid: regime (a), dashed: (b))", fontsize=9)  # fmt: skip
         ax.legend(fontsize=7, ncol=2)

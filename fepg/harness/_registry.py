@@ -3,11 +3,10 @@
 Every method has a grid of :data:`N_CONFIGS` = 12 settings per task (``Method.grids``):
 an episodic method 3 values of its own setting × the batch size K ∈ :data:`BATCH_SIZES`
 (``n_rollouts``, rollouts per update), an online method 12 step sizes. ``CHOSEN`` holds the
-settings the harness chose on the tuning seeds 1001..1003 in its last full run (recorded in
-``benchmarks/results/bench_family.txt``, the "chosen" column; that run tuned at K = 10, so
-its entries carry no ``n_rollouts`` and mean K = 10). A method without a ``CHOSEN`` entry
-for a task (PI2 until a full run tunes it) is ranked by ``bench_family.py`` but not listed
-by ``fepg compare``.
+settings the harness chose on the tuning seeds 1001..1003 in its last full run, the batch
+size K included (recorded in ``benchmarks/results/bench_family.txt``, "Chosen settings").
+A method without a ``CHOSEN`` entry for a task is ranked by ``bench_family.py`` but not
+listed by ``fepg compare``.
 
 The targets (:data:`TARGET`): on the via-point and rhythmic tasks the attainable optimum is
 known (``task.optimum()``), so a run's progress is measured against it, the metric m*
@@ -295,9 +294,9 @@ def _with_setting(
     return factory(theta0, **setting, seed=seed)
 
 
-# the "chosen" column of benchmarks/results/bench_family.txt (tuned on seeds 1001..1003,
-# full budgets, 2026-12-16): each method's default setting where the harness is not re-tuned
-_CHOSEN = {
+# the settings of the previous full tuning (6 settings per method at K = 10, 2026-12-16):
+# the grids hold each method's second option at these values (``_tuned``)
+_HELD = {
     "via-point": {
         "free-energy-fixed": {"exploration": 5.0, "step_size": 15.0},
         "likelihood-ratio-fixed": {"exploration": 5.0, "step_size": 15.0},
@@ -336,6 +335,50 @@ _CHOSEN = {
     },
 }
 
+# the "Chosen settings" of benchmarks/results/bench_family.txt (tuned on seeds 1001..1003
+# over 3 settings x K in BATCH_SIZES, full budgets, 2026-12-23): each method's setting
+# where the harness is not re-tuned (fepg run, fepg compare)
+_CHOSEN = {
+    "via-point": {
+        "free-energy-fixed": {"step_size": 15.0, "exploration": 5.0, "n_rollouts": 5},
+        "likelihood-ratio-fixed": {"step_size": 5.0, "exploration": 5.0, "n_rollouts": 5},
+        "free-energy-line-search": {"step_size": 300.0, "exploration": 15.0, "n_rollouts": 3},
+        "likelihood-ratio-line-search": {"step_size": 100.0, "exploration": 15.0, "n_rollouts": 3},
+        "pibb": {"exploration": 300.0, "covariance_update": "decay", "n_rollouts": 3},
+        "pi2": {"exploration": 100.0, "n_rollouts": 10},
+        "cem": {"exploration": 1000.0, "elite_fraction": 0.4, "n_rollouts": 5},
+        "cmaes": {"exploration": 30.0, "n_rollouts": 10},
+        "reps": {"exploration": 1000.0, "epsilon": 1.0, "n_rollouts": 3},
+        "power": {"exploration": 300.0, "std_update": "adapt", "n_rollouts": 3},
+        "pgpe": {"step_size": 0.3, "exploration": 100.0, "n_rollouts": 3},
+    },
+    "rhythmic": {
+        "free-energy-fixed": {"step_size": 100000.0, "exploration": 1.5, "n_rollouts": 10},
+        "likelihood-ratio-fixed": {"step_size": 100000.0, "exploration": 1.5, "n_rollouts": 10},
+        "free-energy-line-search": {"step_size": 10.0, "exploration": 1.5, "n_rollouts": 10},
+        "likelihood-ratio-line-search": {"step_size": 100.0, "exploration": 1.5, "n_rollouts": 10},
+        "pibb": {"exploration": 100.0, "covariance_update": "decay", "n_rollouts": 20},
+        "pi2": {"exploration": 100.0, "n_rollouts": 5},
+        "cem": {"exploration": 100.0, "elite_fraction": 0.5, "n_rollouts": 20},
+        "cmaes": {"exploration": 30.0, "n_rollouts": 5},
+        "reps": {"exploration": 100.0, "epsilon": 0.5, "n_rollouts": 20},
+        "power": {"exploration": 10.0, "std_update": "fixed", "n_rollouts": 10},
+        "pgpe": {"step_size": 3000.0, "exploration": 10.0, "n_rollouts": 5},
+    },
+    "arm": {
+        "free-energy-fixed": {"step_size": 1.0, "exploration": 0.5, "n_rollouts": 5},
+        "likelihood-ratio-fixed": {"step_size": 1.0, "exploration": 2.0, "n_rollouts": 5},
+        "pibb": {"exploration": 3.0, "covariance_update": "adapt", "n_rollouts": 10},
+        "cem": {"exploration": 1.0, "elite_fraction": 0.2, "n_rollouts": 20},
+        "cmaes": {"exploration": 0.3, "n_rollouts": 5},
+        "reps": {"exploration": 3.0, "epsilon": 1.0, "n_rollouts": 10},
+        "power": {"exploration": 3.0, "std_update": "fixed", "n_rollouts": 3},
+        "pgpe": {"step_size": 100.0, "exploration": 0.3, "n_rollouts": 20},
+        "pgsd": {"step_size": 0.8},
+        "true-gradient": {"step_size": 100.0},
+    },
+}
+
 _STD = {
     "via-point": (100.0, 300.0, 1000.0),
     "rhythmic": (10.0, 30.0, 100.0),
@@ -362,11 +405,11 @@ def _tuned(slug: str, own: dict, fixed: tuple[str, ...] = (), tasks=TASKS) -> di
     """A method's grid per task: 3 values of its own setting × K ∈ BATCH_SIZES.
 
     ``own`` maps the setting's name to its 3 values per task; ``fixed`` names the options
-    held at the value the previous full tuning (6 settings at K = 10, ``_CHOSEN``) chose.
+    held at the value the previous full tuning (6 settings at K = 10, ``_HELD``) chose.
     """
     out = {}
     for t in tasks:
-        held = {k: _CHOSEN[t][slug][k] for k in fixed}
+        held = {k: _HELD[t][slug][k] for k in fixed}
         axes = {**{k: v[t] for k, v in own.items()}, **{k: (v,) for k, v in held.items()}}
         out[t] = grid(**axes, n_rollouts=BATCH_SIZES)
     return out
