@@ -185,3 +185,16 @@ def test_resume_continues_an_online_run_and_the_jump(task, budget, first, then, 
         read_npz(out / "theta.npz", kind="theta")["theta"],
         read_npz(whole / "theta.npz", kind="theta")["theta"],
     )
+
+
+@pytest.mark.parametrize("method", ["pibb", "free-energy-fixed", "pi2"])
+def test_run_uses_the_recorded_batch_size_of_a_tuned_method(method, tmp_path):
+    # the harness tuned K per method; fepg run must use it, not a fixed K = 10
+    from fepg.harness import CHOSEN
+
+    k = CHOSEN[method, "via-point"]["n_rollouts"]
+    run = fepg("run", "via-point", "--method", method, "--rollouts", str(4 * k),
+               "--out", "out", cwd=tmp_path)  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    rollouts = json.loads((tmp_path / "out" / "history.json").read_text())["history"]["rollouts"]
+    assert np.diff([0, *rollouts]).tolist() == [k] * len(rollouts) and len(rollouts) == 4
