@@ -134,7 +134,8 @@ def plot_trajectories(
     x = np.asarray(paths.x)
     if x.ndim != 3 or x.shape[2] != primitive.n_states:
         raise ValueError(
-            f"paths.x must have shape (K, S, {primitive.n_states}) for this primitive, got {x.shape}"
+            f"paths.x must have shape (K, S, {primitive.n_states}) for this primitive, "
+            f"got {x.shape}"
         )
     if isinstance(dof, bool) or not isinstance(dof, (int, np.integer)):
         raise TypeError(f"dof must be an int, got {dof!r}")
