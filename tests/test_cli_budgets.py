@@ -12,6 +12,7 @@ import sys
 import numpy as np
 import pytest
 
+from fepg.harness import CHOSEN
 from fepg.sde import JumpDiffusion, simulate
 
 
@@ -29,14 +30,20 @@ def usage_line(run):
     return lines[0]
 
 
+# the batch sizes the harness tuned (fepg run uses them): one update is K rollouts
+K_VIA_PIBB = CHOSEN["pibb", "via-point"]["n_rollouts"]
+K_ARM_PIBB = CHOSEN["pibb", "arm"]["n_rollouts"]
+K_ARM_CMAES = CHOSEN["cmaes", "arm"]["n_rollouts"]
 BELOW_ONE_UPDATE = [
-    (["via-point", "--method", "pibb", "--rollouts", "5"],
-     r"--rollouts 5 buys no update of pibb on via-point: one update needs 10 rollouts"),
+    (["via-point", "--method", "pibb", "--rollouts", str(K_VIA_PIBB - 1)],
+     rf"--rollouts {K_VIA_PIBB - 1} buys no update of pibb on via-point: one update needs "
+     rf"{K_VIA_PIBB} rollouts"),
     (["arm", "--method", "pibb", "--steps", "100"],
-     r"--steps 100 buys no update of pibb on arm: one update needs 5000 steps "
-     r"\(10 episodes of 500 steps\)"),
-    (["arm", "--method", "cmaes", "--rollouts", "9"],
-     r"--rollouts 9 buys no update of cmaes on arm: one update needs 10 rollouts"),
+     rf"--steps 100 buys no update of pibb on arm: one update needs {500 * K_ARM_PIBB} steps "
+     rf"\({K_ARM_PIBB} episodes of 500 steps\)"),
+    (["arm", "--method", "cmaes", "--rollouts", str(K_ARM_CMAES - 1)],
+     rf"--rollouts {K_ARM_CMAES - 1} buys no update of cmaes on arm: one update needs "
+     rf"{K_ARM_CMAES} rollouts"),
     (["via-point", "--rollouts", "10"],
      r"--rollouts 10 buys no update of free-energy on via-point: one update needs 11 "
      r"rollouts \(10 noisy rollouts \+ 1 for the line search's starting cost\)"),
@@ -61,7 +68,7 @@ def test_a_budget_below_one_update_is_refused_naming_the_smallest(args, problem,
 
 
 def test_the_smallest_budget_runs(tmp_path):
-    run = fepg("run", "via-point", "--method", "pibb", "--rollouts", "10", "--out",
+    run = fepg("run", "via-point", "--method", "pibb", "--rollouts", str(K_VIA_PIBB), "--out",
                str(tmp_path / "out"), cwd=tmp_path)  # fmt: skip
     assert run.returncode == 0, run.stderr
     assert json.loads((tmp_path / "out" / "history.json").read_text())["updates"] == 1

@@ -8,6 +8,8 @@ import sys
 
 import pytest
 
+from fepg.harness import CHOSEN
+
 
 def fepg(*args, cwd):
     env = {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
@@ -71,8 +73,9 @@ BAD = [
      "out-empty"),
     (lambda t: ["compare", "via-point", "--out", ""], r"--out: expected a folder name, got ''",
      "compare-out-empty"),
-    (lambda t: ["run", "via-point", "--method", "pibb", "--rollouts", "5"],
-     r"--rollouts 5 buys no update of pibb on via-point: one update needs 10 rollouts",
+    (lambda t: ["run", "via-point", "--method", "free-energy-fixed", "--rollouts", "2"],
+     r"--rollouts 2 buys no update of free-energy-fixed on via-point: one update needs "
+     rf"{CHOSEN['free-energy-fixed', 'via-point']['n_rollouts']} rollouts",
      "below-one-update"),
     (lambda t: ["run", "arm", "--method", "pibb", "--steps", "100"],
      r"--steps 100 buys no update of pibb on arm: one update needs 5000 steps", "arm-episodes"),
