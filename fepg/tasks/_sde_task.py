@@ -72,17 +72,29 @@ from fepg.sde import JumpDiffusion, Paths, PoissonJumps, SeedLike, Step, simulat
 from fepg.sde.checks import (
     count,
     finite_array,
-    nonnegative,
     output_array,
     parameters,
     time_grid,
-    weight_matrix,
 )
 from fepg.sde.checks import seed as check_seed
 from fepg.sde.executors import check_executor
 
 from ._primitive_task import Batch
 from ._requests import NoiselessCosts, NoisyRollouts, ParameterRollouts
+from ._sde_model import (
+    AugmentedDiffusion,
+    AugmentedDrift,
+    ControlChannel,
+    ControlCostGradient,
+    ControlCostRate,
+    Controls,
+    DriftJacobian,
+    JumpAmplitude,
+    MarkedJumpAmplitude,
+    callable_name,
+    control_weight_matrix,
+    exploration_matrix,
+)
 
 __all__ = ["SDETask"]
 
@@ -96,183 +108,6 @@ _AFFINE_TOL = 1e-7
 _PROBE_ROWS = 3
 """Rows of the start-state batch every user callable is first called on (a callable that
 ignores K is then caught: its output has the wrong number of rows)."""
-
-
-def _fast(value: Any, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:
-    """O(1) on the hot path: ``value`` itself when it is a float array of ``shape``."""
-    if value.__class__ is np.ndarray and value.shape == shape and value.dtype == np.float64:
-        return value
-    return output_array(value, shape, name, finite=False)
-
-
-def _callable_name(fn: Any) -> str | None:
-    if fn is None:
-        return None
-    name = getattr(fn, "__qualname__", type(fn).__qualname__)
-    return f"{getattr(fn, '__module__', '?')}.{name}"
-
-
-class _Controls:
-    """π_θ(t, x) and ∂π/∂θ for rows that each carry their θ: z = (x, θ), shape (K, n + P)."""
-
-    def __init__(self, n, n_controls, n_params, features, policy, policy_jacobian) -> None:
-        self.n, self.p, self.n_params = n, n_controls, n_params
-        self.features, self.policy, self.policy_jacobian = features, policy, policy_jacobian
-
-    def __call__(self, t: float, z: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The policy ``simulate`` calls: u (K, p) from the augmented state."""
-        return self.control(t, z[:, : self.n], z[:, self.n :])
-
-    def control(self, t, x, theta) -> NDArray[np.float64]:
-        k = x.shape[0]
-        if self.features is not None:
-            phi = _fast(self.features(t, x), (k, self.p, self.n_params), "features")
-            return np.einsum("kpq,kq->kp", phi, theta)
-        return _fast(self.policy(t, x, theta), (k, self.p), "policy")
-
-    def jacobian(self, t, x, theta) -> NDArray[np.float64]:
-        """∂π/∂θ, shape (K, p, P)."""
-        shape = (x.shape[0], self.p, self.n_params)
-        if self.features is not None:
-            return _fast(self.features(t, x), shape, "features")
-        return _fast(self.policy_jacobian(t, x, theta), shape, "policy_jacobian")
-
-
-class _ControlChannel:
-    """∂F/∂u, shape (K, n, p): the user's ``control_jacobian``, or, for a drift affine in u,
-    the exact differences F(t, x, e_j) − F(t, x, 0) (one batched drift call)."""
-
-    def __init__(self, model: JumpDiffusion, n_controls: int, control_jacobian) -> None:
-        self.model, self.p, self.control_jacobian = model, n_controls, control_jacobian
-
-    def __call__(self, t, x, u) -> NDArray[np.float64]:
-        k, n = x.shape
-        if self.control_jacobian is not None:
-            uu = np.zeros((k, self.p)) if u is None else u
-            return _fast(self.control_jacobian(t, x, uu), (k, n, self.p), "control_jacobian")
-        p = self.p
-        xs = np.tile(x, (p + 1, 1))
-        us = np.zeros((p + 1, k, p))
-        us[np.arange(1, p + 1), :, np.arange(p)] = 1.0
-        f = self.model.drift_at(t, xs, us.reshape((p + 1) * k, p)).reshape(p + 1, k, n)
-        return np.moveaxis(f[1:] - f[0], 0, 2)
-
-
-class _Drift:
-    """The augmented drift (F(t, x, u), dθ = 0), shape (K, n + P)."""
-
-    def __init__(self, model: JumpDiffusion, n: int) -> None:
-        self.model, self.n = model, n
-
-    def __call__(self, t, z, u) -> NDArray[np.float64]:
-        out = np.zeros(z.shape)
-        out[:, : self.n] = self.model.drift_at(t, z[:, : self.n], u)
-        return out
-
-
-class _Diffusion:
-    """The augmented noise matrix [C, B L] (zero rows for θ), shape (K, n + P, m + p)."""
-
-    def __init__(self, model: JumpDiffusion, n: int, channel, exploration) -> None:
-        self.model, self.n, self.channel, self.exploration = model, n, channel, exploration
-
-    def __call__(self, t, z) -> NDArray[np.float64]:
-        n, x = self.n, z[:, : self.n]
-        c = self.model.diffusion_matrix(t, x)
-        m = c.shape[2]
-        extra = 0 if self.exploration is None else self.exploration.shape[1]
-        out = np.zeros((z.shape[0], z.shape[1], m + extra))
-        out[:, :n, :m] = c
-        if extra:
-            out[:, :n, m:] = self.channel(t, x, None) @ self.exploration
-        return out
-
-
-class _Amplitude:
-    """The augmented jump amplitude (no jumps of θ), shape (K, n + P, q)."""
-
-    def __init__(self, jumps: PoissonJumps, n: int, name: str) -> None:
-        self.jumps, self.n, self.name = jumps, n, name
-
-    def lifted(self, t, z, marks) -> NDArray[np.float64]:
-        k, n, q = z.shape[0], self.n, self.jumps.q
-        h = _fast(self.jumps.jump_sizes(t, z[:, :n], marks), (k, n, q), self.name)
-        out = np.zeros((k, z.shape[1], q))
-        out[:, :n] = h
-        return out
-
-    def __call__(self, t, z) -> NDArray[np.float64]:
-        return self.lifted(t, z, None)
-
-
-class _MarkedAmplitude(_Amplitude):
-    def __call__(self, t, z, marks) -> NDArray[np.float64]:  # type: ignore[override]
-        return self.lifted(t, z, marks)
-
-
-class _DriftJacobian:
-    """J_θF of the augmented drift, (∂F/∂u)(∂π/∂θ) in the first n rows, shape (K, n + P, P)."""
-
-    def __init__(self, controls: _Controls, channel: _ControlChannel) -> None:
-        self.controls, self.channel = controls, channel
-
-    def __call__(self, t, z, u) -> NDArray[np.float64]:
-        n, n_params = self.controls.n, self.controls.n_params
-        x, theta = z[:, :n], z[:, n:]
-        out = np.zeros((z.shape[0], z.shape[1], n_params))
-        out[:, :n] = self.channel(t, x, u) @ self.controls.jacobian(t, x, theta)
-        return out
-
-
-class _ControlCost:
-    """½ u_kᵀ R u_k Δt_k of a step, shape (K,)."""
-
-    def __init__(self, weight: NDArray[np.float64]) -> None:
-        self.weight = weight
-
-    def __call__(self, step: Step) -> NDArray[np.float64]:
-        return 0.5 * step.dt * np.einsum("kp,pq,kq->k", step.u, self.weight, step.u)
-
-
-class _ControlCostGradient:
-    """Δt_k (∂π/∂θ)ᵀ R u_k of a step (the control cost's explicit ∇_θ), shape (K, P)."""
-
-    def __init__(self, controls: _Controls, weight: NDArray[np.float64]) -> None:
-        self.controls, self.weight = controls, weight
-
-    def __call__(self, step: Step) -> NDArray[np.float64]:
-        n = self.controls.n
-        jac = self.controls.jacobian(step.t, step.x[:, :n], step.x[:, n:])
-        return step.dt * np.einsum("kpq,pr,kr->kq", jac, self.weight, step.u)
-
-
-def _exploration_matrix(value: ArrayLike, p: int) -> NDArray[np.float64] | None:
-    """L (p, p) of ε dt = L dW_e from a number σ (σ I), stds (p,) or L itself; None if 0."""
-    arr = finite_array(value, "exploration")
-    if arr.ndim == 0:
-        mat = nonnegative(float(arr), "exploration") * np.eye(p)
-    elif arr.shape == (p,):
-        if np.any(arr < 0):
-            raise ValueError(f"exploration stds must be >= 0, got {arr.tolist()}")
-        mat = np.diag(arr)
-    elif arr.shape == (p, p):
-        mat = arr
-    else:
-        raise ValueError(
-            f"exploration must be a number σ, stds of shape ({p},) or a matrix L of shape "
-            f"({p}, {p}) (p = {p} controls), got shape {arr.shape}"
-        )
-    return mat if np.any(mat) else None
-
-
-def _weight(value: ArrayLike, p: int) -> NDArray[np.float64] | None:
-    """R (p, p) from a number r (r I), a diagonal (p,) or R itself; None if 0."""
-    arr = finite_array(value, "control_weight")
-    if arr.ndim == 0:
-        mat = nonnegative(float(arr), "control_weight") * np.eye(p)
-    else:
-        mat = weight_matrix(arr, p, "control_weight")
-    return mat if np.any(mat) else None
 
 
 class SDETask:
@@ -441,7 +276,7 @@ class SDETask:
                               "(K, p) = (3, p)", 2, states)  # fmt: skip
             p = u.shape[1]
         self._theta0 = theta
-        self._controls = _Controls(n, p, n_params, features, policy, policy_jacobian)
+        self._controls = Controls(n, p, n_params, features, policy, policy_jacobian)
         thetas = np.tile(theta, (rows, 1))
         u = self._controls.control(t0, states, thetas)
         if policy_jacobian is not None:
@@ -452,12 +287,12 @@ class SDETask:
             raise ValueError(f"x0 has n = {n} states but model {model.name!r} has {dims.n}")
         self.n_states, self.n_controls, self.n_params = n, p, n_params
         self._dims = dims
-        self._exploration = _exploration_matrix(exploration, p)
-        self._weight = _weight(control_weight, p)
+        self._exploration = exploration_matrix(exploration, p)
+        self._weight = control_weight_matrix(control_weight, p)
         self.exploration = np.zeros((p, p)) if self._exploration is None else self._exploration
         self.control_weight = np.zeros((p, p)) if self._weight is None else self._weight
         self.control_jacobian = control_jacobian
-        self._channel = _ControlChannel(model, p, control_jacobian)
+        self._channel = ControlChannel(model, p, control_jacobian)
         if control_jacobian is not None:
             output_array(control_jacobian(t0, states, u), (rows, n, p), "control_jacobian")
         if self._exploration is not None or control_jacobian is None:
@@ -494,11 +329,11 @@ class SDETask:
     def _build_models(self) -> None:
         """The augmented models z = (x, θ): model noise only, with exploration, noiseless."""
         model, n, n_params = self.model, self.n_states, self.n_params
-        drift = _Drift(model, n)
+        drift = AugmentedDrift(model, n)
         jumps = None
         if model.jumps is not None:
             label = f"{model.name} jump amplitude"
-            kind = _Amplitude if model.jumps.marks is None else _MarkedAmplitude
+            kind = JumpAmplitude if model.jumps.marks is None else MarkedJumpAmplitude
             jumps = PoissonJumps(model.jumps.rates, kind(model.jumps, n, label),
                                  model.jumps.marks)  # fmt: skip
         name = f"{model.name} (state and θ)"
@@ -507,19 +342,19 @@ class SDETask:
             own = JumpDiffusion(drift, np.vstack([c, np.zeros((n_params, c.shape[1]))]),
                                 jumps, noise="additive", name=name)  # fmt: skip
         else:
-            own = JumpDiffusion(drift, _Diffusion(model, n, self._channel, None), jumps,
+            own = JumpDiffusion(drift, AugmentedDiffusion(model, n, self._channel, None), jumps,
                                 name=name)  # fmt: skip
         self._own_model = own
         if self._exploration is None:
             self._noisy_model = own
         else:
-            diffusion = _Diffusion(model, n, self._channel, self._exploration)
+            diffusion = AugmentedDiffusion(model, n, self._channel, self._exploration)
             self._noisy_model = JumpDiffusion(drift, diffusion, jumps, name=name)
         self._noiseless_model = JumpDiffusion(drift, np.zeros((n + n_params, 0)),
                                               noise="additive", name=name)  # fmt: skip
         self._jacobian = None
         if self._controls.features is not None or self._controls.policy_jacobian is not None:
-            self._jacobian = _DriftJacobian(self._controls, self._channel)
+            self._jacobian = DriftJacobian(self._controls, self._channel)
 
     def _check_score(self, t0: float, states: NDArray[np.float64], u: NDArray) -> None:
         """The score's range condition at the start state (SingularMeasureError if it fails)."""
@@ -614,13 +449,13 @@ class SDETask:
             "n_rollouts": self.n_rollouts,
             "theta0": self._theta0.tolist(),
             "callables": {
-                "drift": _callable_name(self.model.drift),
-                "cost": _callable_name(self.cost),
-                "metric": _callable_name(self.metric),
-                "features": _callable_name(c.features),
-                "policy": _callable_name(c.policy),
-                "policy_jacobian": _callable_name(c.policy_jacobian),
-                "control_jacobian": _callable_name(self.control_jacobian),
+                "drift": callable_name(self.model.drift),
+                "cost": callable_name(self.cost),
+                "metric": callable_name(self.metric),
+                "features": callable_name(c.features),
+                "policy": callable_name(c.policy),
+                "policy_jacobian": callable_name(c.policy_jacobian),
+                "control_jacobian": callable_name(self.control_jacobian),
             },
         }
 
@@ -678,9 +513,9 @@ class SDETask:
     def _accumulate(self, gradient: bool) -> dict[str, Any]:
         out: dict[str, Any] = {}
         if self._weight is not None:
-            out["control_cost"] = _ControlCost(self._weight)
+            out["control_cost"] = ControlCostRate(self._weight)
             if gradient:
-                out["control_cost_grad"] = _ControlCostGradient(self._controls, self._weight)
+                out["control_cost_grad"] = ControlCostGradient(self._controls, self._weight)
         return out
 
     def rollouts(
