@@ -74,7 +74,8 @@ from ._stats import (
     to_threshold,
     tune,
 )
-from ._sweep import SweepResult, sweep, why_not
+from ._sweep import sweep, why_not
+from ._sweep_result import SweepResult
 
 __all__ = [
     "BATCH_SIZES",
