@@ -26,7 +26,8 @@ from ._compare import compare_command
 from ._demo import add_demo, run_demo_command
 from ._run import resumable, run_command
 from ._tasks import COMPARE_TASKS, RECIPES, TASKS
-from ._user_problem import USER_BUDGET, user_listing
+from ._user_methods import USER_BUDGET
+from ._user_problem import user_listing
 from ._user_task import is_task_spec
 
 __all__ = ["main"]

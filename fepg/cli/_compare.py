@@ -8,7 +8,7 @@ TASK may also be a user's task factory (``module:function``, ``file.py:function`
 ``file.py``, :mod:`fepg.cli._user_task`): then the methods (``--methods``, by default every
 method for a user task that it answers and that needs no setting of the user's) run with
 their own defaults, the settings ``fepg run`` gives them on a user task
-(:data:`fepg.cli._user_problem.USER_METHODS`), on seeds 0..N−1 and a budget of
+(:data:`fepg.cli._user_methods.USER_METHODS`), on seeds 0..N−1 and a budget of
 ``--rollouts`` (default 200), as one :func:`fepg.harness.sweep`; a method the task cannot
 answer is refused before anything runs, naming the request it lacks. The table's figures
 are the medians over seeds of the final metric and of the rollouts until the metric is 1%
@@ -165,7 +165,7 @@ def _write_curves(plot, runs, budgets, name: str, target: Path) -> None:
 
 def _user_command(args: argparse.Namespace) -> int:
     """``fepg compare FACTORY``: check the task and the methods, then sweep them (locked)."""
-    from ._user_problem import USER_BUDGET
+    from ._user_methods import USER_BUDGET
     from ._user_task import load_task_factory, user_task, user_theta0
 
     spec = args.task
@@ -189,7 +189,7 @@ def _user_methods(spec: str, task: Any, theta0: np.ndarray, requested: list[str]
     from fepg.harness import why_not
     from fepg.tasks import answered_requests
 
-    from ._user_problem import _REQUIRED, USER_METHODS
+    from ._user_methods import REQUIRED, USER_METHODS
 
     answered = ", ".join(k.__name__ for k in answered_requests(task))
     chosen = {}
@@ -202,7 +202,7 @@ def _user_methods(spec: str, task: Any, theta0: np.ndarray, requested: list[str]
             )
         reason = why_not(task, entry)
         settings = entry.defaults(task)
-        required = [k for k, v in settings.items() if v is _REQUIRED]
+        required = [k for k, v in settings.items() if v is REQUIRED]
         problem = ""
         if reason:
             problem = f"cannot run on {spec}: {entry.label} {reason}"
@@ -233,7 +233,7 @@ def _user_methods(spec: str, task: Any, theta0: np.ndarray, requested: list[str]
 def _user_method(slug: str, task: Any, settings: dict, theta0: np.ndarray, seed: Any = None) -> Any:
     """A sweep's method factory: the user-task method ``slug`` with ``settings`` (its own
     defaults; ``task`` for what they read of it, e.g. PI2's ``n_steps``)."""
-    from ._user_problem import USER_METHODS
+    from ._user_methods import USER_METHODS
 
     return USER_METHODS[slug].make(task, theta0, dict(settings), seed)
 
@@ -245,7 +245,7 @@ def _user_compare(
     """Sweep the methods on the user's task and write the table and curves (lock held)."""
     from fepg.harness import THRESHOLD, make_executor, setting_label, sweep
 
-    from ._user_problem import USER_METHODS
+    from ._user_methods import USER_METHODS
     from ._user_task import factory_name
 
     labels = {slug: USER_METHODS[slug].label for slug in chosen}

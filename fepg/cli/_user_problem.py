@@ -20,7 +20,7 @@ anything runs, naming the method, the task and the missing request:
 
 Settings are each method's own defaults (its constructor's, the estimator's and the
 step rule's), but two the methods leave to the problem: the parameter-space σ₀
-``exploration`` is 1 (:data:`USER_EXPLORATION`) and a gradient method's ``n_rollouts``
+``exploration`` is 1 (``_user_methods.USER_EXPLORATION``) and a gradient method's ``n_rollouts``
 is the task's ``n_rollouts`` where it has one, else 10 (``fepg.harness.K``). ``--set
 KEY=VALUE`` (repeatable) changes one; an unknown key is refused with the method's keys.
 A value is read as true/false, none, an integer, a real number, comma-separated real
@@ -40,8 +40,6 @@ of each update's rollouts; the trajectories figure is drawn for the shipped task
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import inspect
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -53,13 +51,18 @@ import numpy as np
 from ._common import UsageError
 from ._problems import Outcome, Problem, _episodic_sizes, _history, _used
 from ._tasks import Recipe
+from ._user_methods import (
+    DEFAULT_METHODS,
+    REQUIRED,
+    USER_BUDGET,
+    USER_EXPLORATION,
+    USER_METHODS,
+    request_names,
+    runnable_methods,
+)
 from ._user_task import factory_name, user_task, user_theta0
 
 __all__ = [
-    "USER_BUDGET",
-    "USER_EXPLORATION",
-    "USER_METHODS",
-    "UserMethod",
     "UserRecipe",
     "check_user_resume",
     "identified",
@@ -67,45 +70,6 @@ __all__ = [
     "user_problem",
     "user_recipe",
 ]
-
-USER_BUDGET = 200
-"""The default budget of a user task, in rollouts."""
-
-USER_EXPLORATION = 1.0
-"""σ₀ of the parameter-space methods on a user task (they have no default of their own)."""
-
-
-class _Required:
-    """The default of a setting that has none (it must be given with ``--set``)."""
-
-    def __repr__(self) -> str:
-        return "required"
-
-
-_REQUIRED = _Required()
-
-
-@dataclass(frozen=True)
-class UserMethod:
-    """How one method of the family runs on a user task.
-
-    Attributes
-    ----------
-    label : str
-        Its name in messages (the harness's label where it has one).
-    asks : tuple of type
-        The requests it makes (the method's own ``asks``).
-    defaults : callable
-        ``defaults(task) -> dict``: every setting and its default (``required`` where
-        there is none).
-    make : callable
-        ``make(task, theta0 (P,), settings, seed) -> method``.
-    """
-
-    label: str
-    asks: tuple
-    defaults: Callable[[Any], dict]
-    make: Callable[[Any, np.ndarray, dict, int], Any]
 
 
 @dataclass(frozen=True)
@@ -135,126 +99,6 @@ class UserRecipe(Recipe):
     theta0: Any = None
     identity: dict = field(default_factory=dict)
     build: Callable[[int], Any] | None = None
-
-
-# -- the methods ---------------------------------------------------------------------------
-
-
-def _keywords(maker: Any, skip: tuple[str, ...]) -> dict[str, Any]:
-    """The settings of a constructor or dataclass and their defaults, in its order."""
-    if dataclasses.is_dataclass(maker):
-        return {f.name: _REQUIRED if f.default is dataclasses.MISSING else f.default
-                for f in dataclasses.fields(maker) if f.init and f.name not in skip}  # fmt: skip
-    out = {}
-    for name, p in inspect.signature(maker).parameters.items():
-        if name in skip or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
-            continue
-        out[name] = _REQUIRED if p.default is p.empty else p.default
-    return out
-
-
-def _rollouts_of(task: Any) -> int:
-    """K of a gradient method on a task: the task's ``n_rollouts``, else the harness's K."""
-    from fepg.harness import K
-
-    k = getattr(task, "n_rollouts", None)
-    return int(k) if isinstance(k, (int, np.integer)) and not isinstance(k, bool) and k >= 1 else K
-
-
-def _gradient(estimator: type, step: type, label: str) -> UserMethod:
-    """GradientDescent(estimator(...), θ₀, n_rollouts=K, step=step(...))."""
-    from fepg.train import FixedStep, GradientDescent
-
-    own, rule = _keywords(estimator, ()), _keywords(step, ())
-    probe = step(1.0) if step is FixedStep else step()
-    asks = tuple(GradientDescent(estimator(), np.zeros(1), n_rollouts=1, step=probe).asks)
-
-    def defaults(task: Any) -> dict:
-        return {**own, "n_rollouts": _rollouts_of(task), **rule}
-
-    def make(task: Any, theta0: np.ndarray, s: dict, seed: int) -> Any:
-        chosen = estimator(**{k: s[k] for k in own})
-        return GradientDescent(chosen, theta0, n_rollouts=s["n_rollouts"],
-                               step=step(**{k: s[k] for k in rule}))  # fmt: skip
-
-    return UserMethod(label, asks, defaults, make)
-
-
-def _search(cls: type, label: str) -> UserMethod:
-    """A parameter-space method ``cls(θ₀, exploration, ..., seed=seed)``; PI2 gets the
-    task's ``n_steps`` too."""
-    own = _keywords(cls, ("theta0", "seed", "n_steps"))
-    steps = "n_steps" in inspect.signature(cls).parameters
-
-    def defaults(task: Any) -> dict:
-        return {**own, "exploration": USER_EXPLORATION}
-
-    def make(task: Any, theta0: np.ndarray, s: dict, seed: int) -> Any:
-        if not steps:
-            return cls(theta0, seed=seed, **s)
-        n = getattr(task, "n_steps", None)
-        if not isinstance(n, (int, np.integer)) or isinstance(n, bool) or n < 1:
-            raise UsageError(
-                f"{label} needs the task's n_steps (the N of its per-step parameters (K, N, P)), "
-                f"an integer >= 1; {type(task).__name__} has {n!r}"
-            )
-        return cls(theta0, n_steps=int(n), seed=seed, **s)
-
-    return UserMethod(label, tuple(cls.asks), defaults, make)
-
-
-def _pgpe(label: str) -> UserMethod:
-    """ParameterGradient(PGPE(...), θ₀, exploration, step_size=α, ..., seed=seed)."""
-    from fepg.gradients import PGPE
-    from fepg.train import ParameterGradient
-
-    gradient = _keywords(PGPE, ())
-    own = _keywords(ParameterGradient, ("estimator", "theta0", "seed"))
-
-    def defaults(task: Any) -> dict:
-        return {**own, "exploration": USER_EXPLORATION, **gradient}
-
-    def make(task: Any, theta0: np.ndarray, s: dict, seed: int) -> Any:
-        return ParameterGradient(PGPE(**{k: s[k] for k in gradient}), theta0, seed=seed,
-                                 **{k: s[k] for k in own})  # fmt: skip
-
-    return UserMethod(label, tuple(ParameterGradient.asks), defaults, make)
-
-
-def _methods() -> dict[str, UserMethod]:
-    from fepg.gradients import FreeEnergy, LikelihoodRatio
-    from fepg.harness import METHODS
-    from fepg.train import CEM, CMAES, PI2, PIBB, EpisodicREPS, FixedStep, LineSearch, PoWER
-
-    labels = {"cmaes": "CMA-ES", "pi2": "PI2"}
-    labels.update({slug: m.label for slug, m in METHODS.items()})
-    out = {
-        "free-energy-line-search": (FreeEnergy, LineSearch),
-        "likelihood-ratio-line-search": (LikelihoodRatio, LineSearch),
-        "free-energy-fixed": (FreeEnergy, FixedStep),
-        "likelihood-ratio-fixed": (LikelihoodRatio, FixedStep),
-    }
-    methods = {slug: _gradient(*pair, labels[slug]) for slug, pair in out.items()}
-    search = {"pibb": PIBB, "cem": CEM, "cmaes": CMAES, "reps": EpisodicREPS, "power": PoWER}
-    methods.update({slug: _search(cls, labels[slug]) for slug, cls in search.items()})
-    methods["pgpe"] = _pgpe(labels["pgpe"])
-    methods["pi2"] = _search(PI2, labels["pi2"])
-    return methods
-
-
-USER_METHODS: dict[str, UserMethod] = _methods()
-"""The methods ``fepg run`` runs on a user task, by slug (the harness's where it has one)."""
-
-_DEFAULTS = ("free-energy-line-search", "pibb", "pi2")
-"""The default method: the first of these whose requests the task answers."""
-
-
-def _names(kinds: Any) -> str:
-    return ", ".join(k.__name__ for k in kinds)
-
-
-def _runnable(answered: tuple) -> list[str]:
-    return [slug for slug, m in USER_METHODS.items() if set(m.asks) <= set(answered)]
 
 
 # -- the settings ----------------------------------------------------------------------------
@@ -298,7 +142,7 @@ def _settings(slug: str, task: Any, given: list[str] | None) -> tuple[dict, list
             raise UsageError(f"--set {key} is given twice")
         keys.append(key)
         settings[key] = _value(text)
-    missing = [k for k, v in settings.items() if v is _REQUIRED]
+    missing = [k for k, v in settings.items() if v is REQUIRED]
     if missing:
         raise UsageError(
             f"--method {slug} on a user task needs --set {missing[0]}=VALUE: its "
@@ -437,13 +281,13 @@ def check_user_resume(recipe: UserRecipe, config: Any, path: Any, method: Any) -
 
 
 def _default_method(spec: str, answered: tuple) -> str:
-    for slug in _DEFAULTS:
+    for slug in DEFAULT_METHODS:
         if set(USER_METHODS[slug].asks) <= set(answered):
             return slug
-    fixed = [s for s in _runnable(answered) if s not in _DEFAULTS]
+    fixed = [s for s in runnable_methods(answered) if s not in DEFAULT_METHODS]
     raise UsageError(
-        f"{spec}: no default method for a task that answers {_names(answered)}; give --method"
-        + (f" ({', '.join(fixed)}) with --set step_size=VALUE" if fixed else "")
+        f"{spec}: no default method for a task that answers {request_names(answered)}; "
+        "give --method" + (f" ({', '.join(fixed)}) with --set step_size=VALUE" if fixed else "")
     )
 
 
@@ -482,16 +326,16 @@ def user_recipe(args: argparse.Namespace) -> UserRecipe:
     if entry is None:
         raise UsageError(
             f"--method: {slug!r} is not a method for a user task; methods: "
-            f"{', '.join(USER_METHODS)} ({spec} answers {_names(answered)}: "
-            f"{', '.join(_runnable(answered)) or 'none of them'})"
+            f"{', '.join(USER_METHODS)} ({spec} answers {request_names(answered)}: "
+            f"{', '.join(runnable_methods(answered)) or 'none of them'})"
         )
     missing = [kind for kind in entry.asks if kind not in answered]
     if missing:
-        can = ", ".join(_runnable(answered)) or "none"
+        can = ", ".join(runnable_methods(answered)) or "none"
         raise UsageError(
             f"--method {slug} cannot run on {spec}: {entry.label} asks for "
             f"{', '.join(f'{k.__name__} (task.{k.task_method})' for k in missing)}, which the "
-            f"{type(task).__name__} task does not answer (it answers {_names(answered)}); "
+            f"{type(task).__name__} task does not answer (it answers {request_names(answered)}); "
             f"methods it can run: {can}"
         )
     settings, given = _settings(slug, task, getattr(args, "set", None))
@@ -628,7 +472,7 @@ def user_listing() -> list[str]:
     """
     groups: dict[tuple, list[str]] = {}
     for slug, m in USER_METHODS.items():
-        needs = [k for k, v in m.defaults(None).items() if v is _REQUIRED]
+        needs = [k for k, v in m.defaults(None).items() if v is REQUIRED]
         named = slug + "".join(f" (--set {k}=VALUE)" for k in needs)
         groups.setdefault(tuple(m.asks), []).append(named)
     lines = [
@@ -636,10 +480,10 @@ def user_listing() -> list[str]:
         "(its task()), a factory called with no argument that returns a task (its requests "
         f"and n_params); fepg.train.optimize, --rollouts B (default {USER_BUDGET}), "
         "--resume; the methods whose requests it answers (the default: the first of "
-        f"{', '.join(_DEFAULTS)} it answers):",
+        f"{', '.join(DEFAULT_METHODS)} it answers):",
     ]
     for asks, slugs in groups.items():
-        lines.append(f"  {', '.join(slugs)}: {_names(asks)}")
+        lines.append(f"  {', '.join(slugs)}: {request_names(asks)}")
     lines.append(
         f"  settings: each method's own defaults (exploration {USER_EXPLORATION:g}); "
         "change one with --set KEY=VALUE"
