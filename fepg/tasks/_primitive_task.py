@@ -24,12 +24,12 @@ from fepg.sde.checks import (
     finite_array,
     nonnegative,
     output_array,
-    parameters,
     time_grid,
 )
 from fepg.sde.checks import seed as check_seed
 from fepg.sde.executors import check_executor
 
+from ._grid_task import GridTask
 from ._optimum import Optimum, quadratic_optimum
 from ._requests import NoiselessCosts, NoisyRollouts, ParameterRollouts, StepCosts, StepRollouts
 
@@ -63,7 +63,7 @@ class Batch:
 
 
 @dataclass
-class PrimitiveTask:
+class PrimitiveTask(GridTask):
     """A movement primitive to train with rollouts.
 
     Parameters
@@ -144,16 +144,6 @@ class PrimitiveTask:
         """P, the number of parameters."""
         return self.primitive.n_params
 
-    @property
-    def duration(self) -> float:
-        """T = t_N − t_0 in seconds."""
-        return float(self.t[-1] - self.t[0])
-
-    @property
-    def n_steps(self) -> int:
-        """N, the time steps of one rollout (the grid has N + 1 points)."""
-        return int(self.t.size - 1)
-
     def control_cost(self, theta: NDArray[np.float64]) -> float:
         """c · ½ θᵀθ · T (½ θᵀθ Δt summed over the steps).
 
@@ -168,28 +158,6 @@ class PrimitiveTask:
             The control cost.
         """
         return 0.5 * self.control_weight * float(theta @ theta) * self.duration
-
-    def check_theta(self, theta: ArrayLike, name: str = "theta") -> NDArray[np.float64]:
-        """θ as a new float array of shape (P,), checked finite.
-
-        Parameters
-        ----------
-        theta : array_like, shape (P,)
-            The parameters given.
-        name : str
-            The argument's name, for the error message.
-
-        Returns
-        -------
-        ndarray, shape (P,)
-            A copy of ``theta`` as floats.
-
-        Raises
-        ------
-        ValueError
-            If the shape is not (P,) or an entry is NaN or inf.
-        """
-        return parameters(theta, (self.n_params,), name)
 
     def fingerprint(self) -> dict:
         """What identifies this task in a checkpoint.
@@ -370,60 +338,18 @@ class PrimitiveTask:
         x = self.primitive.deterministic_states(self.t)[None]
         return Paths(t=self.t, x=x, u=None, noise=None, grid=self.t, method="euler")
 
-    def noiseless_cost(self, theta: ArrayLike) -> float:
-        """Cost of the deterministic rollout at θ (state cost + control cost).
+    _noiseless_rollout = _noiseless_paths  # the hooks of GridTask's noiseless_*
 
-        Parameters
-        ----------
-        theta : array_like, shape (P,)
-            The parameters θ.
-
-        Returns
-        -------
-        float
-            The cost.
-        """
-        theta = self.check_theta(theta)
-        paths = self._noiseless_paths(theta)
+    def _rollout_cost(self, paths: Paths, theta: NDArray[np.float64]) -> float:
         return float(self._state_cost(paths, 1)[0]) + self.control_cost(theta)
 
-    def noiseless_metric(self, theta: ArrayLike) -> float:
-        """The task metric of the deterministic rollout at θ.
-
-        Parameters
-        ----------
-        theta : array_like, shape (P,)
-            The parameters θ.
-
-        Returns
-        -------
-        float
-            The metric.
-        """
-        return self._metric(self.noiseless_paths(theta))
+    def _rollout_metric(self, paths: Paths) -> float:
+        return self._metric(paths)
 
     def _metric(self, paths: Paths) -> float:
         if self.metric is None:
             return float(self._state_cost(paths, 1)[0])
         return float(output_array(self.metric(paths), (1,), f"{self.name}: metric")[0])
-
-    def noiseless_summary(self, theta: ArrayLike) -> tuple[float, float]:
-        """:meth:`noiseless_cost` and :meth:`noiseless_metric` of θ from one rollout.
-
-        Parameters
-        ----------
-        theta : array_like, shape (P,)
-            The parameters θ.
-
-        Returns
-        -------
-        cost : float
-        metric : float
-        """
-        theta = self.check_theta(theta)
-        paths = self._noiseless_paths(theta)
-        cost = float(self._state_cost(paths, 1)[0]) + self.control_cost(theta)
-        return cost, self._metric(paths)
 
     def costs(self, thetas: ArrayLike, seed: SeedLike = None) -> NDArray[np.float64]:
         """The cost of one deterministic rollout per θ_i: the parameter-space regime.

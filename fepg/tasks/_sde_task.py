@@ -79,6 +79,7 @@ from fepg.sde.checks import (
 from fepg.sde.checks import seed as check_seed
 from fepg.sde.executors import check_executor
 
+from ._grid_task import GridTask
 from ._primitive_task import Batch
 from ._requests import NoiselessCosts, NoisyRollouts, ParameterRollouts
 from ._sde_model import (
@@ -110,7 +111,7 @@ _PROBE_ROWS = 3
 ignores K is then caught: its output has the wrong number of rows)."""
 
 
-class SDETask:
+class SDETask(GridTask):
     r"""A controlled SDE, a parametrised policy and a cost, as a task for every episodic method.
 
     The model's state x (n,) is driven by u = π_θ(t, x) (p,), with θ of P parameters; see
@@ -398,32 +399,6 @@ class SDETask:
         """The start θ₀, shape (P,) (a copy)."""
         return self._theta0.copy()
 
-    @property
-    def n_steps(self) -> int:
-        """N, the time steps of one rollout (the grid has N + 1 points)."""
-        return int(self.t.size - 1)
-
-    @property
-    def duration(self) -> float:
-        """T = t_N − t_0 in seconds."""
-        return float(self.t[-1] - self.t[0])
-
-    def check_theta(self, theta: ArrayLike, name: str = "theta") -> NDArray[np.float64]:
-        """θ as a new float array of shape (P,), checked finite.
-
-        Parameters
-        ----------
-        theta : array_like, shape (P,)
-            The parameters given.
-        name : str
-            The argument's name, for the error message.
-
-        Returns
-        -------
-        ndarray, shape (P,)
-        """
-        return parameters(theta, (self.n_params,), name)
-
     def fingerprint(self) -> dict:
         """What identifies this task in a checkpoint.
 
@@ -641,49 +616,14 @@ class SDETask:
         """
         return self._state_paths(self._noiseless(self.check_theta(theta)), full=True)
 
-    def noiseless_cost(self, theta: ArrayLike) -> float:
-        """The cost of the deterministic rollout at θ (state cost plus control cost).
+    def _noiseless_rollout(self, theta: NDArray[np.float64]) -> Paths:  # GridTask's hooks
+        return self._noiseless(theta)
 
-        Parameters
-        ----------
-        theta : array_like, shape (P,)
-            The parameters θ.
+    def _rollout_cost(self, paths: Paths, theta: NDArray[np.float64]) -> float:
+        return float(self._costs_of(paths, 1)[0])
 
-        Returns
-        -------
-        float
-        """
-        return float(self._costs_of(self._noiseless(self.check_theta(theta)), 1)[0])
-
-    def noiseless_metric(self, theta: ArrayLike) -> float:
-        """The task metric of the deterministic rollout at θ.
-
-        Parameters
-        ----------
-        theta : array_like, shape (P,)
-            The parameters θ.
-
-        Returns
-        -------
-        float
-        """
-        return float(self._metric_of(self._noiseless(self.check_theta(theta)), 1)[0])
-
-    def noiseless_summary(self, theta: ArrayLike) -> tuple[float, float]:
-        """:meth:`noiseless_cost` and :meth:`noiseless_metric` of θ from one rollout.
-
-        Parameters
-        ----------
-        theta : array_like, shape (P,)
-            The parameters θ.
-
-        Returns
-        -------
-        cost : float
-        metric : float
-        """
-        paths = self._noiseless(self.check_theta(theta))
-        return float(self._costs_of(paths, 1)[0]), float(self._metric_of(paths, 1)[0])
+    def _rollout_metric(self, paths: Paths) -> float:
+        return float(self._metric_of(paths, 1)[0])
 
 
 def _start_output(value: Any, name: str, want: str, ndim: int, states: NDArray) -> NDArray:
